@@ -1,6 +1,7 @@
 """`pipeline` command line: generate, inspect and verify datasets.
 
     pipeline generate --maps mazes,random,house [--out DIR] [--samples N | --instances N] ...
+    pipeline relabel --checkpoint CKPT --out DIR [--every K] [--horizon H] [generate's flags]
     pipeline inspect DIR [--json]
     pipeline verify DIR
 """
@@ -14,7 +15,7 @@ import sys
 from typing import Any
 
 from mapf.cli_util import fail
-from pipeline.config import EXPERT_MODES, ConfigError, GenerateConfig, read_yaml_config, resolve
+from pipeline.config import EXPERT_MODES, FIELD_NAMES, ConfigError, GenerateConfig, read_yaml_config, resolve
 
 DEFAULTS = GenerateConfig()
 
@@ -59,6 +60,20 @@ def build_parser() -> argparse.ArgumentParser:
     gen = sub.add_parser("generate", help="make a dataset (or continue one) on Ray")
     _add_generate_flags(gen)
     gen.set_defaults(run=run_generate)
+    rel = sub.add_parser("relabel", help="expert actions on the states a trained policy reaches (DAgger)",
+                         description="Play a checkpoint on generated instances and write the expert's actions "
+                                     "from the states it reaches as a dataset (see pipeline/relabel.py); "
+                                     "instances, budget, wait cap and shards as for generate.")
+    rel.add_argument("--checkpoint", required=True, metavar="CKPT", help="a `training fit` checkpoint")
+    rel.add_argument("--every", type=int, default=4, metavar="K", help="policy steps between relabel points (default: 4)")
+    rel.add_argument("--horizon", type=int, default=4, metavar="H",
+                     help="expert steps written and played from each point (default: 4)")
+    choice = rel.add_mutually_exclusive_group()
+    choice.add_argument("--sample", dest="sample", action="store_true", default=True,
+                        help="the policy samples its actions (default)")
+    choice.add_argument("--argmax", dest="sample", action="store_false", help="the policy takes its likeliest action")
+    _add_generate_flags(rel)
+    rel.set_defaults(run=run_relabel)
     ins = sub.add_parser("inspect", help="print a dataset's statistics")
     ins.add_argument("dataset", metavar="DIR")
     ins.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -72,16 +87,32 @@ def build_parser() -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> GenerateConfig:
     """The resolved config: defaults <- --config file <- flags; ConfigError on any bad value."""
     file_values = read_yaml_config(args.config) if args.config else {}
-    flags = {k: v for k, v in vars(args).items() if k not in ("command", "run", "config")}
+    flags = {k: v for k, v in vars(args).items() if k in FIELD_NAMES}
     return resolve(file_values, flags, source=args.config or "config")
 
 
 def run_generate(args: argparse.Namespace) -> int:
+    return _run(args, relabel=None)
+
+
+def run_relabel(args: argparse.Namespace) -> int:
+    if args.out is None and args.config is None:
+        fail("pipeline relabel needs --out DIR (a new folder: the relabelled data is a dataset of its own)")
+    from pipeline.relabel import RelabelSettings
+
+    try:
+        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample)
+    except ConfigError as e:
+        fail(str(e))
+    return _run(args, relabel=settings)
+
+
+def _run(args: argparse.Namespace, relabel: Any) -> int:
     try:
         config = config_from_args(args)
         from pipeline.validate import prepare  # imports the native parts only when needed
 
-        prepared = prepare(config)
+        prepared = prepare(config, relabel)
     except ConfigError as e:
         fail(str(e))
     from pipeline.driver import generate

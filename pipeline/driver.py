@@ -148,7 +148,8 @@ class _Run:
                 while queue and len(in_flight) < capacity:
                     spec = queue.pop()
                     shard_attrs = {**attrs, "map_type": spec.map_type, "shard_id": spec.shard_id}
-                    job = ShardJob(spec, config, dataset_dir, shard_attrs, fault=self.prepared.faults.get(spec.name))
+                    job = ShardJob(spec, config, dataset_dir, shard_attrs, fault=self.prepared.faults.get(spec.name),
+                                   relabel=self.prepared.relabel)
                     in_flight[remote.remote(job, hashes)] = (spec, time.monotonic())
                 ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
                 for ref in ready:
@@ -220,9 +221,10 @@ def time_split(by_type: dict[str, ShardStats], report: RunReport) -> str:
         "maps+instances": s.map_seconds + s.instance_seconds,
         "expert": s.expert_seconds,
         "tokenizer": s.tokenizer_seconds,
+        "policy": s.policy_seconds,
         "writing": s.write_seconds,
         "other": max(s.task_seconds - s.map_seconds - s.instance_seconds - s.expert_seconds
-                     - s.tokenizer_seconds - s.write_seconds, 0.0),
+                     - s.tokenizer_seconds - s.policy_seconds - s.write_seconds, 0.0),
         "ray overhead": report.ray_overhead_seconds,
     }  # fmt: skip
     whole = sum(parts.values()) or 1.0

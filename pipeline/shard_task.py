@@ -52,6 +52,7 @@ class ShardJob:
     dataset_dir: str
     shard_attrs: dict[str, Any]
     fault: Fault | None = None
+    relabel: Any = None  # a pipeline.relabel.RelabelSettings: `pipeline relabel` instead of `generate`
 
 
 def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]:
@@ -65,6 +66,7 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
     stats = ShardStats()
     discard_leftovers(job.dataset_dir, spec.name)
     writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs)
+    make = make_instance if job.relabel is None else job.relabel.instance_maker()
     try:
         collected = 0  # samples or kept instances, as spec.unit says
         attempt = draws_since_keep = 0
@@ -78,7 +80,7 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
             attempt += 1
             draws_since_keep += 1
             samples_left = spec.target - collected if spec.unit == "samples" else None
-            written = _make_instance(writer, spec.map_type, seeds, config, benchmark_hashes, samples_left, stats)
+            written = make(writer, spec.map_type, seeds, config, benchmark_hashes, samples_left, stats)
             if written:
                 if collected == 0 and job.fault is not None:
                     job.fault.strike()  # after the first instance: a crash leaves a half-written shard
@@ -96,7 +98,80 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
     return entry
 
 
-def _make_instance(
+@dataclass(frozen=True)
+class DrawnInstance:
+    """One instance of a shard task: the map, the agents, and the distance table to their goals."""
+
+    map_type: str
+    seeds: InstanceSeeds
+    grid: mapf.Grid
+    map_hash: str
+    starts: np.ndarray
+    goals: np.ndarray
+    distances: mapf.DistanceTable
+
+    @property
+    def agents(self) -> int:
+        return len(self.starts)
+
+    def row(self, solution: expert.Solution) -> dict[str, Any]:
+        """Its row of the shard's instance table, with the cost of the expert's `solution`."""
+        return {
+            "map_type": self.map_type,
+            "map_hash": self.map_hash,
+            "seed": self.seeds.seed,
+            "agents": self.agents,
+            "cost": int(solution.soc),
+            "lower_bound": int(solution.lower_bound),
+            "makespan": int(solution.makespan),
+            "solve_ms": float(solution.total_ms),
+            "optimal": bool(solution.optimal),
+        }
+
+
+def draw_instance(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
+                  stats: ShardStats) -> DrawnInstance | None:
+    """The map and agents of one instance seed, or None (counted) when the map is a benchmark
+    map or cannot hold the drawn agent count."""
+    stats.drawn += 1
+    t0 = time.perf_counter()
+    grid = mapf.generate_map(map_type, seeds.map_seed, **config.map_params.get(map_type, {}))
+    map_hash = mapf.map_hash(grid)
+    t1 = time.perf_counter()
+    stats.map_seconds += t1 - t0
+    if map_hash in benchmark_hashes:
+        stats.benchmark_maps += 1
+        return None
+    try:
+        starts, goals = mapf.sample_instance(grid, seeds.agents(config.agents), seeds.sample_seed)
+    except ValueError:  # the map cannot hold this many agents
+        stats.too_small += 1
+        return None
+    drawn = DrawnInstance(map_type, seeds, grid, map_hash, np.asarray(starts, dtype=np.int64),
+                          np.asarray(goals, dtype=np.int64), mapf.DistanceTable(grid.obstacles, goals))
+    stats.instance_seconds += time.perf_counter() - t1
+    return drawn
+
+
+def solve(drawn: DrawnInstance, starts: np.ndarray, config: GenerateConfig, seed: int,
+          stats: ShardStats) -> expert.Solution:
+    """The expert's plan from `starts` to the instance's goals, under the config's budget."""
+    t0 = time.perf_counter()
+    solution = expert.solve(
+        drawn.grid, starts, drawn.goals,
+        time_limit=config.time_limit,
+        seed=seed,
+        mode=config.expert,
+        max_iterations=config.max_iterations,
+        distances=drawn.distances,
+    )  # fmt: skip
+    stats.expert_seconds += time.perf_counter() - t0
+    stats.tried += 1
+    stats.solved += int(solution.solved)
+    return solution
+
+
+def make_instance(
     writer: storage.ShardWriter,
     map_type: str,
     seeds: InstanceSeeds,
@@ -106,77 +181,54 @@ def _make_instance(
     stats: ShardStats,
 ) -> int:
     """Draw, solve, tokenize, filter and write one instance; return the samples written (0 = dropped)."""
-    stats.drawn += 1
-    t0 = time.perf_counter()
-    grid = mapf.generate_map(map_type, seeds.map_seed, **config.map_params.get(map_type, {}))
-    map_hash = mapf.map_hash(grid)
-    t1 = time.perf_counter()
-    stats.map_seconds += t1 - t0
-    if map_hash in benchmark_hashes:
-        stats.benchmark_maps += 1
+    drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
+    if drawn is None:
         return 0
-    num_agents = seeds.agents(config.agents)
-    try:
-        starts, goals = mapf.sample_instance(grid, num_agents, seeds.sample_seed)
-    except ValueError:  # the map cannot hold this many agents
-        stats.too_small += 1
-        return 0
-    distances = mapf.DistanceTable(grid.obstacles, goals)
-    t2 = time.perf_counter()
-    stats.instance_seconds += t2 - t1
-
-    solution = expert.solve(
-        grid, starts, goals,
-        time_limit=config.time_limit,
-        seed=seeds.expert_seed,
-        mode=config.expert,
-        max_iterations=config.max_iterations,
-        distances=distances,
-    )  # fmt: skip
-    t3 = time.perf_counter()
-    stats.expert_seconds += t3 - t2
-    stats.tried += 1
+    solution = solve(drawn, drawn.starts, config, seeds.expert_seed, stats)
     if not solution.solved:
         return 0
-    stats.solved += 1
     if len(solution.paths) - 1 > config.max_episode_steps:
         stats.too_long += 1
         return 0
 
-    obs, adj, actions = tokenizer.Context(grid, goals, distances=distances).tokenize_trajectory(solution.paths)
+    t3 = time.perf_counter()
+    context = tokenizer.Context(drawn.grid, drawn.goals, distances=drawn.distances)
+    obs, adj, actions = context.tokenize_trajectory(solution.paths)
+    keep = kept_timesteps(actions, config, sample_budget, seeds, stats)
+    t4 = time.perf_counter()
+    stats.tokenizer_seconds += t4 - t3
+    if len(keep) == 0:
+        return 0
+
+    _write(writer, obs, actions, adj, drawn.row(solution), keep)
+    stats.write_seconds += time.perf_counter() - t4
+    stats.optimal += int(solution.optimal)
+    count_kept(drawn, actions[keep], stats)
+    stats.soc += int(solution.soc)
+    stats.lower_bound += int(solution.lower_bound)
+    return len(keep)
+
+
+def kept_timesteps(actions: np.ndarray, config: GenerateConfig, sample_budget: int | None, seeds: InstanceSeeds,
+                   stats: ShardStats) -> np.ndarray:
+    """The timesteps of an instance's actions [T, N] that become samples: under the wait cap,
+    and no more than the shard still needs."""
     keep = balanced_timesteps(actions, config.max_wait_fraction)
     stats.capped_samples += len(actions) - len(keep)
     if sample_budget is not None:
         keep = subsample_timesteps(keep, sample_budget, seeds.truncate_seed)
-    t4 = time.perf_counter()
-    stats.tokenizer_seconds += t4 - t3
     if len(keep) == 0:
         stats.all_waits += 1
-        return 0
+    return keep
 
-    instance = {
-        "map_type": map_type,
-        "map_hash": map_hash,
-        "seed": seeds.seed,
-        "agents": num_agents,
-        "cost": int(solution.soc),
-        "lower_bound": int(solution.lower_bound),
-        "makespan": int(solution.makespan),
-        "solve_ms": float(solution.total_ms),
-        "optimal": bool(solution.optimal),
-    }
-    _write(writer, obs, actions, adj, instance, keep)
-    stats.write_seconds += time.perf_counter() - t4
 
+def count_kept(drawn: DrawnInstance, kept_actions: np.ndarray, stats: ShardStats) -> None:
+    """Count a kept instance and the samples [S, N] it gave."""
     stats.kept += 1
-    stats.optimal += int(solution.optimal)
-    stats.samples += len(keep)
-    stats.agent_rows += len(keep) * num_agents
-    stats.wait_rows += int((actions[keep] == 0).sum())
-    stats.agents += num_agents
-    stats.soc += int(solution.soc)
-    stats.lower_bound += int(solution.lower_bound)
-    return len(keep)
+    stats.samples += len(kept_actions)
+    stats.agent_rows += kept_actions.size
+    stats.wait_rows += int((kept_actions == 0).sum())
+    stats.agents += drawn.agents
 
 
 def _write(

@@ -36,6 +36,7 @@ class ShardStats:
     instance_seconds: float = 0.0
     expert_seconds: float = 0.0
     tokenizer_seconds: float = 0.0
+    policy_seconds: float = 0.0  # `pipeline relabel`: the policy's turns, the simulator and its tokens
     write_seconds: float = 0.0
     task_seconds: float = 0.0  # wall clock of the whole task
     cpu_seconds: float = 0.0  # CPU time of the worker process during the task

@@ -40,11 +40,13 @@ class Prepared:
     benchmark_hashes: frozenset[str]
     benchmark_source: str  # where the benchmark maps came from, for the log
     faults: dict[str, Fault]
+    relabel: Any = None  # pipeline.relabel.RelabelSettings of a `pipeline relabel` run
 
 
-def prepare(config: GenerateConfig) -> Prepared:
+def prepare(config: GenerateConfig, relabel: Any = None) -> Prepared:
     """Every check, in order; the content config gains what else decides the shards: the digest
-    of the benchmark maps excluded, the tokenizer and schema versions."""
+    of the benchmark maps excluded, the tokenizer and schema versions, and for `pipeline
+    relabel` its settings (`relabel`, already checked)."""
     check_map_types(config)
     hashes, source = benchmark_hashes(config.benchmark)
     check_agents_fit(config)
@@ -52,6 +54,8 @@ def prepare(config: GenerateConfig) -> Prepared:
     content["benchmark"] = {"maps": len(hashes), "digest": _digest(sorted(hashes))}
     content["tokenizer_version"] = tokenizer.vocab.TOKENIZER_VERSION
     content["schema_version"] = storage.SCHEMA_VERSION
+    if relabel is not None:
+        content["relabel"] = relabel.content()
     check_output_folder(config.out)
     check_existing_dataset(config.out, content)
     if config.address:
@@ -60,7 +64,7 @@ def prepare(config: GenerateConfig) -> Prepared:
         faults = parse_faults(os.environ.get(FAULT_ENV_VAR), config.out)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    return Prepared(config, content, plan_shards(config), hashes, source, faults)
+    return Prepared(config, content, plan_shards(config), hashes, source, faults, relabel)
 
 
 def _digest(items: list[str]) -> str:

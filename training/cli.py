@@ -18,6 +18,8 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--resume", metavar="auto|PATH",
                      help="auto: continue the newest run of this name from its last.ckpt (or start one); "
                           "PATH: continue from that checkpoint")
+    fit.add_argument("--init-from", metavar="CKPT",
+                     help="fine-tune: start a new run from this checkpoint's weights (overrides init_from)")
     fit.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a config value, e.g. --set trainer.precision=32-true (repeatable)")
     fit.set_defaults(run=run_fit)
@@ -29,7 +31,8 @@ def run_fit(args: argparse.Namespace) -> int:
     from training.fit import run_fit as train
 
     overrides = list(args.overrides)
-    for flag, key in ((args.data, "data.path"), (args.run_dir, "run_dir"), (args.max_steps, "trainer.max_steps")):
+    for flag, key in ((args.data, "data.path"), (args.run_dir, "run_dir"), (args.max_steps, "trainer.max_steps"),
+                      (args.init_from, "init_from")):
         if flag is not None:
             overrides.append(f"{key}={flag}")
     try:

@@ -67,6 +67,9 @@ DEFAULTS: dict[str, Any] = {
     "name": "lcmapf",
     "seed": 0,
     "run_dir": "runs",
+    # Fine-tuning: start a new run from the weights of this checkpoint (same model config); the
+    # optimizer, learning-rate schedule and data stream start afresh. Ignored when resuming.
+    "init_from": None,
     "model": ModelConfig().to_dict(),
     "loss": {
         "every_round": False,  # also supervise the logits after every communication round
@@ -147,9 +150,26 @@ def apply_override(config: dict[str, Any], assignment: str) -> None:
             node = node[key]
 
 
+def _as_number(section: dict[str, Any], key: str, where: str) -> None:
+    """Make `section[key]` a float. YAML 1.1 reads `1e-4` (no dot) as a string: accept it."""
+    value = section[key]
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}.{key} must be a number, got {section[key]!r}")
+    section[key] = float(value)
+
+
 def _validate(config: dict[str, Any]) -> None:
     ModelConfig.from_dict(config["model"])
     optim, trainer, data = config["optim"], config["trainer"], config["data"]
+    for key in ("lr", "min_lr", "weight_decay"):
+        _as_number(optim, key, "optim")
+    if config["init_from"] is not None and not isinstance(config["init_from"], str):
+        raise ConfigError(f"init_from must be a checkpoint path, got {config['init_from']!r}")
     if not isinstance(config["name"], str) or not config["name"] or "/" in config["name"]:
         raise ConfigError(f"name must be a non-empty string without '/', got {config['name']!r}")
     for section, key in (("trainer", "max_steps"), ("trainer", "accumulate_grad_batches"),

@@ -22,6 +22,7 @@ from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint, check_comp
 # e.g. max_steps or the learning rate, may change): formats, the network, the data stream.
 RESUME_MUST_MATCH = ("tokenizer_version", "schema_version", "dataset_manifest_id", "config.model",
                      "config.data.num_workers", "config.seed")
+INIT_MUST_MATCH = ("tokenizer_version", "config.model")  # fine-tuning: only the network's shape and inputs
 
 
 class FitError(ValueError):
@@ -49,12 +50,18 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
         raise FitError(str(error)) from None
     metadata = run_metadata(config, manifest_id)
     if target.resume_from is not None:
-        try:
-            saved = read_checkpoint(target.resume_from).get(CHECKPOINT_KEY)
-            check_compatible(saved, metadata, f"checkpoint {target.resume_from}", RESUME_MUST_MATCH)
-        except (IncompatibleCheckpoint, FileNotFoundError) as error:
-            raise FitError(str(error)) from None
+        _check_checkpoint(target.resume_from, metadata, RESUME_MUST_MATCH, "checkpoint")
+    elif config["init_from"] is not None:
+        _check_checkpoint(config["init_from"], metadata, INIT_MUST_MATCH, "init_from")
     return FitPlan(config, target, metadata)
+
+
+def _check_checkpoint(path: str | Path, metadata: dict[str, Any], keys: tuple[str, ...], what: str) -> None:
+    try:
+        saved = read_checkpoint(path).get(CHECKPOINT_KEY)
+        check_compatible(saved, metadata, f"{what} {path}", keys)
+    except (IncompatibleCheckpoint, FileNotFoundError) as error:
+        raise FitError(str(error)) from None
 
 
 def closed_loop_instances(settings: dict[str, Any]) -> list[tuple[Any, Any, Any]]:
@@ -120,6 +127,10 @@ def run_fit(plan: FitPlan) -> L.Trainer:
     torch.set_float32_matmul_precision("high")  # TF32 matmuls on GPUs that have them
     L.seed_everything(config["seed"], workers=True, verbose=False)
     module = LCMAPFModule(config, plan.metadata)
+    if plan.target.resume_from is None and config["init_from"] is not None:
+        from training.policy import model_from_checkpoint
+
+        module.model.load_state_dict(model_from_checkpoint(config["init_from"]).state_dict())
     datamodule = ShardDataModule(config["data"], config["seed"])
     trainer = build_trainer(plan)
     trainer.fit(module, datamodule=datamodule, ckpt_path=plan.target.resume_from)

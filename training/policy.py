@@ -44,6 +44,15 @@ class Policy:
     def load(cls, ckpt_path: str | Path, device: str | torch.device = "cpu", bf16: bool = False) -> "Policy":
         return cls(model_from_checkpoint(ckpt_path), device, bf16)
 
+    def save(self, path: str | Path) -> None:
+        """A weights-only checkpoint (no optimizer or data-stream state, a fraction of the size)
+        that `Policy.load`, `training evaluate` and `training fit --init-from` read."""
+        from training.versions import run_metadata
+
+        weights = {f"model.{k}": v.cpu() for k, v in self.model.state_dict().items()}
+        torch.save({"state_dict": weights, CHECKPOINT_KEY: run_metadata({"model": self.model.config.to_dict()}, None)},
+                   path)
+
     def episode(self, grid: Any, goals: np.ndarray, distances: Any = None) -> "PolicyEpisode":
         import tokenizer
 

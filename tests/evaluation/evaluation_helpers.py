@@ -65,10 +65,7 @@ def train_tiny_model(samples: list[dict[str, np.ndarray]], steps: int, seed: int
 
 
 def write_checkpoint(model: Any, path: Any) -> None:
-    """A checkpoint as `training fit` writes it (the part `training.Policy.load` reads)."""
-    import torch
+    """A checkpoint of `model` that `training.Policy.load` reads."""
+    from training import Policy
 
-    from training.versions import CHECKPOINT_KEY, run_metadata
-
-    torch.save({"state_dict": {f"model.{k}": v for k, v in model.state_dict().items()},
-                CHECKPOINT_KEY: run_metadata({"model": model.config.to_dict()}, None)}, path)
+    Policy(model).save(path)

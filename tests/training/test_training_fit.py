@@ -174,10 +174,40 @@ def test_resuming_with_another_model_names_the_difference(finished_run, dataset,
     assert "config.model.width 32 vs 48" in capsys.readouterr().err
 
 
+def test_init_from_starts_a_new_run_from_the_checkpoints_weights(finished_run, dataset, tmp_path):
+    config, runs = finished_run
+    source = runs / "tiny" / "version_0" / "checkpoints" / "last.ckpt"
+    # One step at a negligible learning rate: the weights stay the source's, not a fresh init's.
+    assert fit(config, dataset, tmp_path / "tuned", "--init-from", str(source), "--max-steps", "1",
+               "--set", "optim.lr=1e-12", "--set", "optim.min_lr=1e-12") == 0
+    assert fit(config, dataset, tmp_path / "fresh", "--max-steps", "1",
+               "--set", "optim.lr=1e-12", "--set", "optim.min_lr=1e-12") == 0
+    original = torch.load(source, weights_only=True)["state_dict"]
+    tuned, fresh = final_state(tmp_path / "tuned"), final_state(tmp_path / "fresh")
+    assert tuned["global_step"] == 1  # a new run: its own step count, optimizer and schedule
+    assert tuned[CHECKPOINT_KEY]["config"]["init_from"] == str(source)
+    for name, weights in original.items():
+        assert torch.allclose(tuned["state_dict"][name], weights, atol=1e-6), name
+    assert any(not torch.allclose(fresh["state_dict"][n], w, atol=1e-3) for n, w in original.items())
+
+
+def test_init_from_another_model_is_refused_before_any_work(finished_run, dataset, tmp_path, capsys):
+    config, runs = finished_run
+    source = runs / "tiny" / "version_0" / "checkpoints" / "last.ckpt"
+    with pytest.raises(SystemExit) as exit_info:
+        fit(config, dataset, tmp_path / "runs", "--init-from", str(source), "--set", "model.width=48")
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert "init_from" in error and "config.model.width 32 vs 48" in error
+    assert not (tmp_path / "runs").exists()
+
+
 @pytest.mark.parametrize("arguments, message", [
     (["--set", "model.nope=1"], "unknown key 'model.nope'"),
     (["--set", "trainer.max_steps=0"], "trainer.max_steps must be a positive integer"),
     (["--resume", "missing.ckpt"], "missing.ckpt does not exist"),
+    (["--init-from", "missing.ckpt"], "missing.ckpt does not exist"),
+    (["--set", "optim.lr=fast"], "optim.lr must be a number, got 'fast'"),
     (["--data", "no/such/folder"], "no/such/folder"),
 ])
 def test_bad_input_exits_2_with_one_line_before_any_work(dataset, tmp_path, capsys, arguments, message):

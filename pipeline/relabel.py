@@ -1,0 +1,188 @@
+"""`pipeline relabel`: the expert's actions on the states a trained policy reaches (DAgger).
+
+A policy trained on expert trajectories meets, in closed loop, states the expert never shows it,
+and errs there: the LC-MAPF models of docs/RESULTS.md stall head-on, both agents waiting. Expert
+relabelling (DAgger, Ross et al. 2011; MAPF-GPT-DDG fine-tunes on the expert's way out of the
+model's deadlocks) plays the policy on generated instances and asks the expert what to do from
+where it got to. One episode, for every instance a shard task draws:
+
+    the policy plays `every` steps (decentralised, in mapf.Simulator, with POGEMA's rules)
+    -> the expert (the dataset's LaCAM* budget) solves from the reached positions
+    -> its first `horizon` steps become samples: the observation tokens carry the policy's own
+       move history, the labels are the expert's moves; those steps are played
+    -> the policy plays on ... until every agent is on its goal or the episode ends.
+
+Each relabel point is one row of the shard's instance table (its cost is the expert's plan from
+there). Instances, seeds, the wait cap, shards, the manifest and resuming are those of
+`pipeline generate`; the checkpoint's SHA-256 and these settings are part of the dataset config.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+import mapf
+import storage
+import tokenizer
+from pipeline.config import ConfigError, GenerateConfig
+from pipeline.seeds import InstanceSeeds
+from pipeline.shard_task import count_kept, draw_instance, kept_timesteps, solve
+from pipeline.stats import ShardStats
+
+
+@dataclass(frozen=True)
+class RelabelSettings:
+    """What `pipeline relabel` adds to a generation config."""
+
+    checkpoint: str  # absolute path (workers may run elsewhere)
+    checkpoint_sha256: str
+    every: int = 4  # policy steps between relabel points
+    horizon: int = 4  # expert steps kept (and played) from each point
+    sample: bool = True  # the policy samples its actions (else argmax)
+
+    @classmethod
+    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool) -> "RelabelSettings":
+        """Checked settings: ConfigError (exit 2) for a missing or unusable checkpoint or bad counts."""
+        for name, value in (("--every", every), ("--horizon", horizon)):
+            if value < 1:
+                raise ConfigError(f"{name} must be at least 1, got {value}")
+        path = Path(checkpoint).absolute()
+        if not path.is_file():
+            raise ConfigError(f"--checkpoint {checkpoint}: no such file")
+        from training.evaluation.model_policy import load_checkpoint
+
+        try:
+            load_checkpoint(str(path))
+        except Exception as error:  # any reason it cannot be loaded: one line, before any work
+            raise ConfigError(f"--checkpoint {checkpoint}: not a usable training checkpoint ({error})") from None
+        return cls(str(path), _sha256(path), every, horizon, sample)
+
+    def content(self) -> dict[str, Any]:
+        """The settings that decide the data (the checkpoint by its bytes, not its path)."""
+        return {"checkpoint_sha256": self.checkpoint_sha256, "every": self.every, "horizon": self.horizon,
+                "sample": self.sample}
+
+    def instance_maker(self) -> Callable[..., int]:
+        """`make_instance` of a shard task, for relabelling (see `pipeline.shard_task.run_shard`)."""
+        return functools.partial(relabel_instance, settings=self)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=2)
+def _policy(checkpoint: str, sample: bool) -> Any:
+    """One ModelPolicy per worker process (Ray reuses workers across shard tasks)."""
+    import torch
+
+    from training.evaluation.model_policy import ModelPolicy, load_checkpoint
+
+    torch.set_num_threads(1)  # one Ray CPU per task; a step's batch is small
+    return ModelPolicy(load_checkpoint(checkpoint), sample=sample)
+
+
+@dataclass
+class _Labelled:
+    """The relabelled samples of one episode, in the order they were made."""
+
+    point: list[int]  # relabel point of each sample
+    t: list[int]  # episode step
+    obs: list[np.ndarray]
+    adj: list[np.ndarray]
+    action: list[np.ndarray]
+
+
+def relabel_instance(
+    writer: storage.ShardWriter,
+    map_type: str,
+    seeds: InstanceSeeds,
+    config: GenerateConfig,
+    benchmark_hashes: frozenset[str],
+    sample_budget: int | None,
+    stats: ShardStats,
+    *,
+    settings: RelabelSettings,
+) -> int:
+    """Play one instance with the policy, relabel it, filter and write; return the samples written."""
+    from training.evaluation.rollout import actual_moves, empty_history, push_history
+    from training.evaluation.suites import Instance
+
+    drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
+    if drawn is None:
+        return 0
+    t0 = time.perf_counter()
+    player = _policy(settings.checkpoint, settings.sample)
+    player.reset(Instance(suite="relabel", scenario=str(seeds.seed), map_name=drawn.map_hash[:16],
+                          agents=drawn.agents, grid=drawn.grid, starts=drawn.starts, goals=drawn.goals,
+                          max_episode_steps=config.max_episode_steps), seeds.expert_seed)
+    context = tokenizer.Context(drawn.grid, drawn.goals, distances=drawn.distances)
+    sim = mapf.Simulator(drawn.grid, drawn.starts, drawn.goals, max_episode_steps=config.max_episode_steps)
+    positions, history = drawn.starts.copy(), empty_history(drawn.agents)
+    labelled = _Labelled([], [], [], [], [])
+    rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
+
+    def play(actions: np.ndarray) -> np.ndarray:
+        nonlocal positions, history
+        after = np.asarray(sim.step(actions), dtype=np.int64)
+        moves = actual_moves(positions, after)
+        positions, history = after, push_history(history, moves)
+        return moves
+
+    expert_before = stats.expert_seconds
+    while not sim.done:
+        for _ in range(settings.every):
+            if sim.done:
+                break
+            play(np.asarray(player.act(positions, history), dtype=np.int64))
+        if sim.done:
+            break
+        solution = solve(drawn, positions, config, seeds.expert_seed + 1 + len(rows), stats)
+        if not solution.solved:
+            continue  # no plan from here within the budget: the policy plays on
+        rows.append(drawn.row(solution))
+        paths = np.asarray(solution.paths, dtype=np.int64)
+        for j in range(min(settings.horizon, len(paths) - 1)):
+            if sim.done:
+                break
+            obs, adj = context.tokenize(positions, history)
+            labels = actual_moves(paths[j], paths[j + 1])
+            labelled.point.append(len(rows) - 1)
+            labelled.t.append(sim.t)
+            labelled.obs.append(obs)
+            labelled.adj.append(adj)
+            labelled.action.append(labels.astype(np.uint8))
+            if not np.array_equal(play(labels.astype(np.int64)), labels):
+                raise RuntimeError(f"instance seed {seeds.seed}: the simulator changed a collision-free expert step")
+    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
+    if not labelled.t:
+        return 0
+
+    t1 = time.perf_counter()
+    actions = np.stack(labelled.action)
+    keep = kept_timesteps(actions, config, sample_budget, seeds, stats)
+    if len(keep) == 0:
+        return 0
+    table_index: dict[int, int] = {}
+    for k in keep.tolist():
+        point = labelled.point[k]
+        if point not in table_index:
+            table_index[point] = writer.add_instance(rows[point])
+        writer.add_sample(labelled.obs[k], labelled.action[k], labelled.adj[k], table_index[point], labelled.t[k])
+    stats.write_seconds += time.perf_counter() - t1
+    count_kept(drawn, actions[keep], stats)
+    for point in table_index:
+        stats.soc += rows[point]["cost"]
+        stats.lower_bound += rows[point]["lower_bound"]
+    return len(keep)

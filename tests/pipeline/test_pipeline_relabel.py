@@ -1,0 +1,150 @@
+"""`pipeline relabel`: the samples are the expert's moves from the states the policy reached, with
+the policy's own history in the tokens; the run is a resumable, verifiable, reproducible dataset."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import expert
+import storage
+import tokenizer
+from pipeline import relabel
+from pipeline.config import GenerateConfig
+from pipeline.relabel import RelabelSettings, relabel_instance
+from pipeline.seeds import InstanceSeeds, instance_seed
+from pipeline.shard_task import draw_instance
+from pipeline.stats import ShardStats
+from pipeline_helpers import COMMON, needs_parts, run_main
+from training.evaluation.rollout import actual_moves, empty_history, push_history
+
+pytestmark = needs_parts
+
+
+class WaitingPolicy:
+    """Never moves: the states it reaches are known without a model."""
+
+    def reset(self, instance, seed) -> None:
+        self.agents = instance.agents
+
+    def act(self, positions, history) -> np.ndarray:
+        return np.zeros(self.agents, dtype=np.int64)
+
+
+class RecordingWriter:
+    def __init__(self) -> None:
+        self.instances: list[dict] = []
+        self.samples: list[tuple] = []
+
+    def add_instance(self, row: dict) -> int:
+        self.instances.append(row)
+        return len(self.instances) - 1
+
+    def add_sample(self, obs, action, adj, index, t) -> None:
+        self.samples.append((obs, action, adj, index, t))
+
+
+def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkeypatch):
+    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample: WaitingPolicy())
+    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=40)
+    settings = RelabelSettings("unused.ckpt", "0" * 64, every=3, horizon=2)
+    seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
+    writer = RecordingWriter()
+    written = relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
+    assert written == len(writer.samples) > 4
+
+    # The reference: wait 3 steps, take the expert's first 2 steps from there, and again.
+    drawn = draw_instance("random", seeds, config, frozenset(), ShardStats())
+    context = tokenizer.Context(drawn.grid, drawn.goals)
+    positions, history, t = drawn.starts, empty_history(drawn.agents), 0
+    for point in range(2):
+        for _ in range(3):  # the policy's turn: it waits
+            history, t = push_history(history, np.zeros(drawn.agents, dtype=np.int8)), t + 1
+        plan = expert.solve(drawn.grid, positions, drawn.goals, seed=seeds.expert_seed + 1 + point,
+                            max_iterations=300)
+        assert writer.instances[point]["cost"] == plan.soc and writer.instances[point]["seed"] == seeds.seed
+        for j in range(2):
+            obs, action, adj, index, step = writer.samples[2 * point + j]
+            tokens, adjacency = context.tokenize(plan.paths[j], history)
+            moves = actual_moves(plan.paths[j], plan.paths[j + 1])
+            assert (index, step) == (point, t)
+            np.testing.assert_array_equal(obs, tokens)
+            np.testing.assert_array_equal(adj, adjacency)
+            np.testing.assert_array_equal(action, moves)
+            history, t = push_history(history, moves), t + 1
+        positions = plan.paths[2]
+
+
+def test_every_and_horizon_must_be_positive(tmp_path):
+    with pytest.raises(ValueError, match="--every must be at least 1"):
+        RelabelSettings.create(tmp_path / "x.ckpt", every=0, horizon=1, sample=True)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    """An untrained small LC-MAPF: relabelling needs a policy, not a good one."""
+    import torch
+
+    from training import Policy
+    from training.config import ModelConfig
+    from training.model import LCMAPF
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("relabel") / "policy.ckpt"
+    Policy(LCMAPF(ModelConfig(width=16, heads=1, head_dim=16, encoder_layers=1, latent_tokens=2,
+                              latent_width=16, decoder_layers=1, rounds=1, mlp_ratio=1))).save(path)
+    return path
+
+
+RUN = ["--maps", "random", "--instances", "2", "--shard-instances", "1", "--format", "zarr", *COMMON]
+
+
+@pytest.mark.heavy
+def test_a_relabel_run_is_a_dataset_that_resumes_verifies_and_repeats(local_ray, checkpoint, tmp_path, capsys):
+    out = tmp_path / "relabelled"
+    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), *RUN]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["relabel"]["checkpoint_sha256"] == relabel._sha256(checkpoint)
+    assert manifest["totals"]["samples"] > 0 and storage.verify(out).ok
+    capsys.readouterr()
+    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), *RUN]) == 0
+    assert "(0 to make)" in capsys.readouterr().err
+    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), "--every", "5", *RUN]) == 2
+
+    again = tmp_path / "again"
+    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(again), *RUN]) == 0
+    first, second = by_shard(out), by_shard(again)
+    assert first.keys() == second.keys()
+    for name, samples in first.items():
+        assert len(samples) == len(second[name])
+        for a, b in zip(samples, second[name]):
+            for key in ("obs", "action", "adj"):
+                np.testing.assert_array_equal(a[key], b[key])
+
+
+def by_shard(path: Path) -> dict[str, list[dict]]:
+    """The samples of each shard, in order (the manifest lists shards as they finished)."""
+    dataset, shards = storage.open_dataset(path), {}
+    for index in range(len(dataset)):
+        sample = dataset[index]
+        shards.setdefault(sample["shard"], []).append(sample)
+    return shards
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--checkpoint", "absent.ckpt", "--out", "OUT"], "--checkpoint absent.ckpt: no such file"),
+    (["--checkpoint", "NOT_A_CHECKPOINT", "--out", "OUT"], "not a usable training checkpoint"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every must be at least 1"),
+    (["--checkpoint", "CKPT"], "needs --out DIR"),
+])
+def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments, message):
+    not_a_checkpoint = tmp_path / "text.ckpt"
+    not_a_checkpoint.write_text("hello")
+    names = {"OUT": str(tmp_path / "out"), "CKPT": str(checkpoint), "NOT_A_CHECKPOINT": str(not_a_checkpoint)}
+    assert run_main(["relabel", *[names.get(a, a) for a in arguments]]) == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
