@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     rel.add_argument("--every", type=int, default=4, metavar="K", help="policy steps between relabel points (default: 4)")
     rel.add_argument("--horizon", type=int, default=4, metavar="H",
                      help="expert steps written and played from each point (default: 4)")
+    rel.add_argument("--stuck", type=int, default=0, metavar="S",
+                     help="also a relabel point as soon as an agent off its goal has not moved for S steps "
+                          "(1..5; default: 0, off)")
     choice = rel.add_mutually_exclusive_group()
     choice.add_argument("--sample", dest="sample", action="store_true", default=True,
                         help="the policy samples its actions (default)")
@@ -101,7 +104,7 @@ def run_relabel(args: argparse.Namespace) -> int:
     from pipeline.relabel import RelabelSettings
 
     try:
-        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample)
+        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample, args.stuck)
     except ConfigError as e:
         fail(str(e))
     return _run(args, relabel=settings)

@@ -6,7 +6,8 @@ relabelling (DAgger, Ross et al. 2011; MAPF-GPT-DDG fine-tunes on the expert's w
 model's deadlocks) plays the policy on generated instances and asks the expert what to do from
 where it got to. One episode, for every instance a shard task draws:
 
-    the policy plays `every` steps (decentralised, in mapf.Simulator, with POGEMA's rules)
+    the policy plays `every` steps (decentralised, in mapf.Simulator, with POGEMA's rules), or
+       fewer with `stuck` = k: until an agent off its goal has not moved for k steps
     -> the expert (the dataset's LaCAM* budget) solves from the reached positions
     -> its first `horizon` steps become samples: the observation tokens carry the policy's own
        move history, the labels are the expert's moves; those steps are played
@@ -32,9 +33,11 @@ import mapf
 import storage
 import tokenizer
 from pipeline.config import ConfigError, GenerateConfig
+from pipeline.filters import WAIT
 from pipeline.seeds import InstanceSeeds
 from pipeline.shard_task import count_kept, draw_instance, kept_timesteps, solve
 from pipeline.stats import ShardStats
+from training.evaluation.rollout import HISTORY_LENGTH, actual_moves, empty_history, push_history
 
 
 @dataclass(frozen=True)
@@ -46,13 +49,17 @@ class RelabelSettings:
     every: int = 4  # policy steps between relabel points
     horizon: int = 4  # expert steps kept (and played) from each point
     sample: bool = True  # the policy samples its actions (else argmax)
+    stuck: int = 0  # > 0: a relabel point also as soon as an agent off its goal has not moved for this many steps
 
     @classmethod
-    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool) -> "RelabelSettings":
+    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool,
+               stuck: int = 0) -> "RelabelSettings":
         """Checked settings: ConfigError (exit 2) for a missing or unusable checkpoint or bad counts."""
         for name, value in (("--every", every), ("--horizon", horizon)):
             if value < 1:
                 raise ConfigError(f"{name} must be at least 1, got {value}")
+        if not 0 <= stuck <= HISTORY_LENGTH:
+            raise ConfigError(f"--stuck must be in 0..{HISTORY_LENGTH} (the steps a history holds), got {stuck}")
         path = Path(checkpoint).absolute()
         if not path.is_file():
             raise ConfigError(f"--checkpoint {checkpoint}: no such file")
@@ -62,12 +69,22 @@ class RelabelSettings:
             load_checkpoint(str(path))
         except Exception as error:  # any reason it cannot be loaded: one line, before any work
             raise ConfigError(f"--checkpoint {checkpoint}: not a usable training checkpoint ({error})") from None
-        return cls(str(path), _sha256(path), every, horizon, sample)
+        return cls(str(path), _sha256(path), every, horizon, sample, stuck)
 
     def content(self) -> dict[str, Any]:
         """The settings that decide the data (the checkpoint by its bytes, not its path)."""
-        return {"checkpoint_sha256": self.checkpoint_sha256, "every": self.every, "horizon": self.horizon,
-                "sample": self.sample}
+        content = {"checkpoint_sha256": self.checkpoint_sha256, "every": self.every, "horizon": self.horizon,
+                   "sample": self.sample}
+        if self.stuck:  # absent when off, so that datasets made before the option keep their config
+            content["stuck"] = self.stuck
+        return content
+
+    def is_stuck(self, positions: np.ndarray, history: np.ndarray, goals: np.ndarray) -> bool:
+        """Whether an agent off its goal has not moved for the last `stuck` steps."""
+        if not self.stuck:
+            return False
+        unmoved = (history[:, -self.stuck:] == WAIT).all(axis=1)
+        return bool((unmoved & (positions != goals).any(axis=1)).any())
 
     def instance_maker(self) -> Callable[..., int]:
         """`make_instance` of a shard task, for relabelling (see `pipeline.shard_task.run_shard`)."""
@@ -116,7 +133,6 @@ def relabel_instance(
     settings: RelabelSettings,
 ) -> int:
     """Play one instance with the policy, relabel it, filter and write; return the samples written."""
-    from training.evaluation.rollout import actual_moves, empty_history, push_history
     from training.evaluation.suites import Instance
 
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
@@ -146,6 +162,8 @@ def relabel_instance(
             if sim.done:
                 break
             play(np.asarray(player.act(positions, history), dtype=np.int64))
+            if settings.is_stuck(positions, history, drawn.goals):
+                break
         if sim.done:
             break
         solution = solve(drawn, positions, config, seeds.expert_seed + 1 + len(rows), stats)

@@ -138,6 +138,7 @@ def by_shard(path: Path) -> dict[str, list[dict]]:
     (["--checkpoint", "absent.ckpt", "--out", "OUT"], "--checkpoint absent.ckpt: no such file"),
     (["--checkpoint", "NOT_A_CHECKPOINT", "--out", "OUT"], "not a usable training checkpoint"),
     (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every must be at least 1"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--stuck", "6"], "--stuck must be in 0..5"),
     (["--checkpoint", "CKPT"], "needs --out DIR"),
 ])
 def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments, message):
@@ -148,3 +149,30 @@ def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments
     error = capsys.readouterr().err.strip()
     assert message in error and len(error.splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+class BlockedPolicy(WaitingPolicy):
+    """Agent 0 waits; every other agent moves back and forth (up, then down, as the map allows)."""
+
+    def act(self, positions, history) -> np.ndarray:
+        actions = np.where(history[:, -1] == 1, 2, 1).astype(np.int64)
+        actions[0] = 0
+        return actions
+
+
+def test_stuck_ends_the_policys_turn_when_an_agent_off_its_goal_has_not_moved(monkeypatch):
+    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample: BlockedPolicy())
+    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=30)
+    seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
+    steps = {}
+    for stuck in (0, 2):
+        writer = RecordingWriter()
+        settings = RelabelSettings("unused.ckpt", "0" * 64, every=10, horizon=1, stuck=stuck)
+        relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
+        steps[stuck] = [t for *_, t in writer.samples]
+    # Agent 0 starts off its goal and waits: without `stuck` the expert comes every 10 policy
+    # steps; with stuck=2 after 2 (when the expert has just moved agent 0, after 2 more).
+    assert steps[0][:2] == [10, 21]
+    assert steps[2][:2] == [2, 5]
+    assert RelabelSettings("x", "0", stuck=2).content()["stuck"] == 2
+    assert "stuck" not in RelabelSettings("x", "0").content()  # configs made before the option stay valid
