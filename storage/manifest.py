@@ -1,6 +1,6 @@
 """The dataset manifest: `manifest.json` beside `zarr/` and `wds/`.
 
-It holds the schema version, the full generation config and its hash, the train/val split
+It holds the schema version (one per dataset: every shard has it), the full generation config and its hash, the train/val split
 rule, one entry per finished shard (formats, counts, bytes, checksums, statistics) and the
 totals. Every change is a read-modify-write under `manifest.lock` (a file naming its owner's
 host and pid), saved to a temporary file and renamed over the old one, so two writers never
@@ -129,6 +129,10 @@ class Manifest:
         return self.dir / MANIFEST_NAME
 
     @property
+    def schema_version(self) -> int:
+        return self.data["schema_version"]
+
+    @property
     def config(self) -> dict:
         return self.data["config"]
 
@@ -170,10 +174,12 @@ class Manifest:
 
     @classmethod
     def create(cls, dataset_dir: str | os.PathLike, config: dict, *,
-               val_fraction: float = DEFAULT_VAL_FRACTION, exist_ok: bool = True) -> "Manifest":
-        """A new manifest for `config`; an existing one with the same config is loaded
-        (resume), one with a different config is refused."""
+               val_fraction: float = DEFAULT_VAL_FRACTION, exist_ok: bool = True,
+               schema_version: int = schema.SCHEMA_VERSION) -> "Manifest":
+        """A new manifest for `config` and shards of `schema_version`; an existing one with
+        the same config is loaded (resume), one with a different config is refused."""
         root = Path(dataset_dir)
+        schema.check_schema_version(schema_version, str(root))
         if not isinstance(config, dict):
             raise ManifestError(f"{root}: config must be a dict, got {type(config).__name__}")
         if not 0.0 <= val_fraction < 1.0:
@@ -190,12 +196,16 @@ class Manifest:
                         f"{existing.path}: holds a dataset made with a different config "
                         f"(hash {existing.config_hash[:12]}, asked {wanted[:12]}); use another "
                         "folder")
+                if existing.schema_version != schema_version:
+                    raise ManifestError(f"{existing.path}: holds schema v{existing.schema_version} "
+                                        f"shards, asked v{schema_version}; a dataset mixes no "
+                                        "versions: use another folder")
                 if existing.val_fraction != val_fraction:
                     raise ManifestError(f"{existing.path}: val_fraction is "
                                         f"{existing.val_fraction}, asked {val_fraction}")
                 return existing
             manifest = cls(root, {
-                "schema_version": schema.SCHEMA_VERSION,
+                "schema_version": schema_version,
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 "package_version": package_version(),
                 "config": config, "config_hash": wanted, "val_fraction": val_fraction,
@@ -243,6 +253,9 @@ class Manifest:
         schema.check_schema_version(entry.get("schema_version"), where)
         with manifest_lock(self.dir):
             self.data = Manifest.load(self.dir).data
+            if entry["schema_version"] != self.schema_version:
+                raise ManifestError(f"{where} has schema v{entry['schema_version']}, the "
+                                    f"dataset v{self.schema_version}: a dataset mixes no versions")
             entry = dict(entry, split=shard_split(name, self.val_fraction))
             self.data["shards"] = [e for e in self.shards if e["name"] != name] + [entry]
             self._recompute()

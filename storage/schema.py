@@ -1,4 +1,4 @@
-"""Shard schema v1: the arrays of a shard, the instance table, and the invariants they obey.
+"""Shard schemas v1 and v2: the arrays of a shard, the instance table, and their invariants.
 
 One sample = one timestep of one instance with all its agents; an agent row is one agent of
 one sample. A shard stores its agent rows back to back, sample after sample:
@@ -10,8 +10,24 @@ one sample. A shard stores its agent rows back to back, sample after sample:
     sample_instance int32 [S]        which row of the instance table
     sample_t        int16 [S]        which step of that instance
 
-plus an instance table (one row per solved instance, see INSTANCE_FIELDS). Changing any of
-this means a new SCHEMA_VERSION and new tests.
+plus an instance table (one row per solved instance, see INSTANCE_FIELDS).
+
+Schema v2 ("plans") stores what the tokens are made from instead of obs and adj, ~1 byte
+per agent row instead of ~76 (docs/storage.md); readers regenerate the tokens exactly with the
+tokenizer of the version in the shard's attributes (storage.plans). Besides v1's `action`
+(the label, which may differ from the executed move in relabelled data) and sample arrays:
+
+    map_shape       int16 [I, 2]     height, width of instance i's map
+    map_bits        uint8 [sum_i ceil(H_i W_i / 8)]  np.packbits of the row-major obstacle mask
+    map_ptr         int64 [I+1]      bytes of map i are map_bits[map_ptr[i]:map_ptr[i+1]]
+    starts, goals   int16 [sum_i N_i, 2]  (row, col) of every agent
+    agent_ptr       int64 [I+1]      agents of instance i are rows agent_ptr[i]:agent_ptr[i+1]
+    moves           uint8 [sum_i T_i N_i] executed moves 0..4, t-major: [T_i, N_i] per instance
+    moves_ptr       int64 [I+1]      moves of instance i are moves[moves_ptr[i]:moves_ptr[i+1]]
+
+A sample (i, t) needs 0 <= t < T_i; its positions are starts + the moves before t, its
+history the last five moves before t (-1 before the first). SCHEMA_VERSION is what writers
+produce by default; changing any of this means a new version and new tests.
 """
 
 from __future__ import annotations
@@ -23,8 +39,9 @@ from typing import Any
 
 import numpy as np
 
-SCHEMA_VERSION = 1
-KNOWN_SCHEMA_VERSIONS = (1,)
+SCHEMA_VERSION = 1  # the writers' default
+PLANS_VERSION = 2
+KNOWN_SCHEMA_VERSIONS = (1, PLANS_VERSION)
 
 NUM_TOKENS = 256  # tokens per agent row
 NUM_SLOTS = 13  # adjacency slots per agent row (itself first)
@@ -49,6 +66,20 @@ SAMPLE_ARRAYS = {
     "sample_t": ArraySpec(np.dtype(np.int16), ()),
 }
 ARRAYS = {**ROW_ARRAYS, **SAMPLE_ARRAYS}
+PLAN_ARRAYS = {
+    "map_shape": ArraySpec(np.dtype(np.int16), (2,)),
+    "map_bits": ArraySpec(np.dtype(np.uint8), ()),
+    "map_ptr": ArraySpec(np.dtype(np.int64), ()),
+    "starts": ArraySpec(np.dtype(np.int16), (2,)),
+    "goals": ArraySpec(np.dtype(np.int16), (2,)),
+    "agent_ptr": ArraySpec(np.dtype(np.int64), ()),
+    "moves": ArraySpec(np.dtype(np.uint8), ()),
+    "moves_ptr": ArraySpec(np.dtype(np.int64), ()),
+}
+# The arrays each schema version stores, and of those the ones with one entry per agent row.
+STORED_ARRAYS = {1: ARRAYS, PLANS_VERSION: {"action": ROW_ARRAYS["action"], **SAMPLE_ARRAYS,
+                                            **PLAN_ARRAYS}}
+STORED_ROW_ARRAYS = {1: tuple(ROW_ARRAYS), PLANS_VERSION: ("action",)}
 INSTANCES_KEY = "instances"  # the instance table's name in checksums and zarr attributes
 
 # Instance table columns and the Python type each value is stored as.
@@ -137,7 +168,7 @@ def array_sha256(array: np.ndarray) -> str:
 def as_rows(name: str, values: Any, rows: int | None, where: str) -> np.ndarray:
     """`values` as array `name` of the schema, with `rows` rows if given; exact dtype needed
     for integers that would not fit, so a bad value is never silently wrapped."""
-    spec = ARRAYS[name]
+    spec = ARRAYS.get(name) or PLAN_ARRAYS[name]
     array = np.asarray(values)
     expected = (rows,) + spec.row_shape if rows is not None else None
     if array.ndim != 1 + len(spec.row_shape) or array.shape[1:] != spec.row_shape or (
@@ -152,6 +183,28 @@ def as_rows(name: str, values: Any, rows: int | None, where: str) -> np.ndarray:
             raise StorageError(f"{where}: {name} values outside {spec.dtype} range")
         array = array.astype(spec.dtype)
     return np.ascontiguousarray(array)
+
+
+def check_actions(action: np.ndarray, what: str) -> list[str]:
+    """Every action id (a label or a move) in 0..NUM_ACTIONS-1."""
+    if len(action) and int(action.max()) >= NUM_ACTIONS:
+        bad = int(np.flatnonzero(action >= NUM_ACTIONS)[0])
+        return [f"{what} {bad}: action {int(action[bad])} not in 0..{NUM_ACTIONS - 1}"]
+    return []
+
+
+def check_pointer(ptr: np.ndarray, total: int, name: str, item: str, strict: bool) -> list[str]:
+    """`ptr` runs from 0 to `total`, rising (strictly: every `item` non-empty)."""
+    if len(ptr) < 1 or ptr[0] != 0 or ptr[-1] != total:
+        return [f"{name} must run from 0 to {total}, "
+                f"got {ptr[:1].tolist()}..{ptr[-1:].tolist()}"]
+    counts = np.diff(ptr)
+    falling = counts <= 0 if strict else counts < 0
+    if falling.any():
+        bad = int(np.flatnonzero(falling)[0])
+        return [f"{item} {bad}: {name} not {'strictly ' if strict else ''}rising "
+                f"({counts[bad]} entries)"]
+    return []
 
 
 def check_arrays(obs: np.ndarray, action: np.ndarray, adj: np.ndarray,
@@ -169,18 +222,11 @@ def check_arrays(obs: np.ndarray, action: np.ndarray, adj: np.ndarray,
     if rows and int(obs.max()) >= TOKEN_LIMIT:
         bad = int(np.flatnonzero((obs >= TOKEN_LIMIT).any(axis=1))[0])
         problems.append(f"row {bad}: token id {int(obs[bad].max())} >= {TOKEN_LIMIT}")
-    if rows and int(action.max()) >= NUM_ACTIONS:
-        bad = int(np.flatnonzero(action >= NUM_ACTIONS)[0])
-        problems.append(f"row {bad}: action {int(action[bad])} not in 0..{NUM_ACTIONS - 1}")
-    if len(sample_ptr) < 1 or sample_ptr[0] != 0 or sample_ptr[-1] != rows:
-        problems.append(f"sample_ptr must run from 0 to {rows} (the row count), "
-                        f"got {sample_ptr[:1].tolist()}..{sample_ptr[-1:].tolist()}")
+    problems += check_actions(action, "row")
+    problems += check_pointer(sample_ptr, rows, "sample_ptr", "sample", strict=True)
+    if problems:
         return problems
     counts = np.diff(sample_ptr)
-    if (counts <= 0).any():
-        bad = int(np.flatnonzero(counts <= 0)[0])
-        problems.append(f"sample {bad}: sample_ptr not strictly rising ({counts[bad]} rows)")
-        return problems
     sample_of_row = np.repeat(np.arange(len(counts)), counts)
     local = np.arange(rows) - sample_ptr[sample_of_row]
     size = counts[sample_of_row][:, None]

@@ -2,7 +2,9 @@
 
 Opening a shard checks what is cheap to check (it exists, its size is the manifest's, its
 schema version is known, its counts are the manifest's); decoding errors surface when a
-block is read. Every error is a ShardError naming the shard and its file.
+block is read. Every error is a ShardError naming the shard and its file. A schema v2 zarr
+shard regenerates its tokens on read (storage.plans) and is refused when the installed
+tokenizer is not the version it was written with.
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ class Block:
 
 
 class ZarrShard:
-    """A zarr shard opened read-only; sample arrays and the instance table are in memory."""
+    """A zarr shard opened read-only; sample arrays, the instance table and (v2) the plans
+    are in memory."""
 
     def __init__(self, dataset_dir: Path, entry: dict):
         self.name = entry["name"]
@@ -59,12 +62,17 @@ class ZarrShard:
         except Exception as error:  # zarr raises many types for a damaged group
             raise ShardError(f"{self.where}: unreadable zarr group ({error})") from None
         schema.check_schema_version(self.attrs.get("schema_version"), self.where)
+        self.schema_version = self.attrs["schema_version"]
+        if entry.get("schema_version") != self.schema_version:
+            raise ShardError(f"{self.where}: schema version {self.schema_version}, the manifest "
+                             f"says {entry.get('schema_version')}")
+        specs = schema.STORED_ARRAYS[self.schema_version]
         try:
-            self.arrays = {name: self.group[name] for name in schema.ARRAYS}
+            self.arrays = {name: self.group[name] for name in specs}
         except KeyError as error:
             raise ShardError(f"{self.where}: array {error} missing") from None
         for name, array in self.arrays.items():
-            spec = schema.ARRAYS[name]
+            spec = specs[name]
             if array.dtype != spec.dtype or array.shape[1:] != spec.row_shape:
                 raise ShardError(f"{self.where}: {name} is {array.dtype}{list(array.shape)}, "
                                  f"schema says {spec.dtype}[n{''.join(f', {d}' for d in spec.row_shape)}]")
@@ -72,7 +80,7 @@ class ZarrShard:
         self.sample_instance = self._read_whole("sample_instance")
         self.sample_t = self._read_whole("sample_t")
         self.num_samples = len(self.sample_t)
-        self.num_agent_rows = int(self.arrays["obs"].shape[0])
+        self.num_agent_rows = int(self.arrays["action"].shape[0])
         counts = self.attrs.get("counts", {})
         expected = {"samples": entry["samples"], "agent_rows": entry["agent_rows"]}
         actual = {"samples": self.num_samples, "agent_rows": self.num_agent_rows}
@@ -81,6 +89,17 @@ class ZarrShard:
         if len(self.sample_ptr) != self.num_samples + 1 or self.sample_ptr[-1] != self.num_agent_rows:
             raise ShardError(f"{self.where}: sample_ptr does not cover the {self.num_agent_rows} rows")
         self.instances = schema.instance_rows(self.attrs.get(schema.INSTANCES_KEY), self.where)
+        self.plans = None
+        if self.schema_version == schema.PLANS_VERSION:
+            from storage import plans  # imports the tokenizer: only for v2 shards
+
+            try:
+                plans.check_tokenizer_version(self.attrs.get("tokenizer_version"), self.where)
+                self.plans = plans.PlanTable({name: self._read_whole(name)
+                                              for name in schema.PLAN_ARRAYS},
+                                             self.instances, self.where)
+            except StorageError as error:
+                raise ShardError(str(error)) from None
 
     def _read_whole(self, name: str) -> np.ndarray:
         try:
@@ -91,10 +110,17 @@ class ZarrShard:
     def read(self, s0: int, s1: int) -> Block:
         r0, r1 = int(self.sample_ptr[s0]), int(self.sample_ptr[s1])
         try:
-            obs, action, adj = (self.arrays[name][r0:r1] for name in schema.ROW_ARRAYS)
+            rows = {name: self.arrays[name][r0:r1]
+                    for name in schema.STORED_ROW_ARRAYS[self.schema_version]}
         except Exception as error:
             raise ShardError(f"{self.where}: cannot decode rows {r0}:{r1} ({error})") from None
-        return Block(obs, action, adj, self.sample_ptr[s0:s1 + 1] - r0)
+        if self.plans is not None:
+            try:
+                rows["obs"], rows["adj"] = self.plans.tokens(self.sample_instance[s0:s1],
+                                                             self.sample_t[s0:s1])
+            except StorageError as error:
+                raise ShardError(str(error)) from None
+        return Block(rows["obs"], rows["action"], rows["adj"], self.sample_ptr[s0:s1 + 1] - r0)
 
 
 def _load_npy(data: bytes, where: str) -> np.ndarray:

@@ -10,6 +10,7 @@ import copy
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,9 @@ from storage import schema
 from storage.manifest import Manifest, shard_split
 from storage.schema import StorageError
 from storage.shards import TarShard, ZarrShard
+
+if TYPE_CHECKING:
+    from storage.plans import PlanTable
 from storage.writer import TMP_MARK, WDS_DIR, ZARR_DIR, file_sha256
 
 
@@ -65,15 +69,47 @@ def check_samples(arrays: dict[str, np.ndarray], instances: list[dict]) -> list[
     return problems
 
 
+def _plan_problems(arrays: dict[str, np.ndarray], instances: list[dict],
+                   table: PlanTable) -> list[str]:
+    """v2: the samples fit the plans, and every plan obeys its invariants."""
+    from storage import plans
+
+    problems = schema.check_pointer(arrays["sample_ptr"], len(arrays["action"]), "sample_ptr",
+                                    "sample", strict=True)
+    problems = problems or check_samples(arrays, instances)
+    if problems:
+        return problems
+    late = arrays["sample_t"] >= table.steps[arrays["sample_instance"]]
+    if late.any():
+        bad = int(np.flatnonzero(late)[0])
+        index = int(arrays["sample_instance"][bad])
+        problems.append(f"sample {bad}: step t={int(arrays['sample_t'][bad])} but instance "
+                        f"{index} has {int(table.steps[index])} steps")
+    for i in range(len(table)):
+        plan = table.plan(i)
+        found = schema.check_actions(plan.moves.reshape(-1), "move") or plans.plan_problems(plan)
+        problems += [f"instance {i}: {problem}" for problem in found]
+    return problems
+
+
 def _check_content(arrays: dict[str, np.ndarray], instances: list[dict] | None,
-                   entry: dict) -> list[str]:
+                   entry: dict, table: PlanTable | None = None) -> list[str]:
+    """Checksums of the stored arrays, then every invariant of the rows (for v2: of the
+    plans, then of the tokens regenerated from them, given `table`)."""
     problems = []
+    stored = schema.STORED_ARRAYS[entry["schema_version"]]
     for name, array in arrays.items():
-        if schema.array_sha256(array) != entry["sha256"].get(name):
+        if name in stored and schema.array_sha256(array) != entry["sha256"].get(name):
             problems.append(f"{name}: SHA-256 differs from the manifest's")
     if instances is not None and schema.instances_sha256(instances) != \
             entry["sha256"].get(schema.INSTANCES_KEY):
         problems.append("instance table: SHA-256 differs from the manifest's")
+    if table is not None:
+        problems += _plan_problems(arrays, instances, table)
+        if problems:
+            return problems
+        arrays = dict(arrays)
+        arrays["obs"], arrays["adj"] = table.tokens(arrays["sample_instance"], arrays["sample_t"])
     problems += schema.check_arrays(arrays["obs"], arrays["action"], arrays["adj"],
                                     arrays["sample_ptr"])
     if instances is not None and not problems:
@@ -91,10 +127,10 @@ def _verify_zarr(root: Path, entry: dict, manifest: Manifest) -> list[str]:
     if shard.attrs.get("sha256") != entry["sha256"]:
         problems.append("SHA-256 attributes differ from the manifest's")
     try:
-        arrays = {name: shard.arrays[name][:] for name in schema.ARRAYS}
+        arrays = {name: shard.arrays[name][:] for name in shard.arrays}
     except Exception as error:
         return problems + [f"cannot decode ({error})"]
-    return problems + _check_content(arrays, shard.instances, entry)
+    return problems + _check_content(arrays, shard.instances, entry, shard.plans)
 
 
 def _verify_webdataset(root: Path, entry: dict) -> list[str]:
@@ -111,7 +147,7 @@ def _verify_webdataset(root: Path, entry: dict) -> list[str]:
             if array.dtype != spec.dtype or array.shape[1:] != spec.row_shape:
                 return [f"record {sample:09d}: {name}.npy is {array.dtype}{list(array.shape)}"]
             rows[name].append(array)
-        expected = {"schema_version": schema.SCHEMA_VERSION, "shard": entry["name"],
+        expected = {"schema_version": entry["schema_version"], "shard": entry["name"],
                     "sample": sample}
         if any(meta.get(key) != value for key, value in expected.items()):
             problems.append(f"record {sample:09d}: meta.json says "

@@ -1,4 +1,8 @@
-"""ShardWriter: one shard of schema v1, as a zarr group and/or a webdataset tar.
+"""ShardWriter: one shard of schema v1 or v2, as a zarr group and/or a webdataset tar.
+
+A v1 shard takes token rows (add_trajectory, add_sample) or plans (add_plan, tokenized
+here); a v2 shard takes plans only and stores them in zarr as they are, while its webdataset
+records hold the tokens regenerated from them, so both formats read into identical batches.
 
 Both are written under a temporary name (`.<name>.tmp-<pid>-<token>`) and renamed into
 place by close() once complete and checksummed, so a crash never leaves a shard a reader
@@ -94,13 +98,20 @@ class ShardWriter:
 
     attrs must hold `tokenizer_version` (int) and `config_hash` (str, the manifest's); any
     other JSON values in it are kept in the zarr attributes and the manifest entry.
+    schema_version: 1 (token rows) or 2 (plans; attrs' tokenizer_version must then be the
+    installed tokenizer's, the one that will regenerate the tokens).
     """
 
     def __init__(self, dataset_dir: str | os.PathLike, shard_name: str,
                  formats: tuple[str, ...] | list[str] = FORMATS, attrs: dict | None = None, *,
-                 chunk_rows: int = DEFAULT_CHUNK_ROWS, compression_level: int = DEFAULT_LEVEL):
+                 chunk_rows: int = DEFAULT_CHUNK_ROWS, compression_level: int = DEFAULT_LEVEL,
+                 schema_version: int = schema.SCHEMA_VERSION):
         self.name = shard_name
         self._where = f"shard {shard_name!r}"
+        if schema_version not in schema.KNOWN_SCHEMA_VERSIONS:
+            raise StorageError(f"{self._where}: schema_version must be one of "
+                               f"{list(schema.KNOWN_SCHEMA_VERSIONS)}, got {schema_version!r}")
+        self.schema_version = schema_version
         if not isinstance(shard_name, str) or not SHARD_NAME.fullmatch(shard_name) \
                 or TMP_MARK in shard_name:
             raise StorageError(f"{self._where}: a shard name is letters, digits, '_', '-', '.' "
@@ -111,6 +122,10 @@ class ShardWriter:
             raise StorageError(f"{self._where}: formats {list(self.formats)} must be a non-empty "
                                f"selection of {list(FORMATS)}")
         self.attrs = self._checked_attrs(attrs or {})
+        if schema_version == schema.PLANS_VERSION:
+            from storage import plans  # imports the tokenizer: only for plans
+
+            plans.check_tokenizer_version(self.attrs["tokenizer_version"], self._where)
         if chunk_rows < 1:
             raise StorageError(f"{self._where}: chunk_rows must be positive, got {chunk_rows}")
         self._chunk_rows = chunk_rows
@@ -125,9 +140,11 @@ class ShardWriter:
         self._sample_ptr = [0]
         self._sample_instance: list[int] = []
         self._sample_t: list[int] = []
-        self._pending: dict[str, list[np.ndarray]] = {name: [] for name in schema.ROW_ARRAYS}
+        self._row_names = schema.STORED_ROW_ARRAYS[schema_version]
+        self._plans: list = []  # v2: one storage.plans.Plan per instance
+        self._pending: dict[str, list[np.ndarray]] = {name: [] for name in self._row_names}
         self._pending_rows = 0
-        self._row_digests = {name: hashlib.sha256() for name in schema.ROW_ARRAYS}
+        self._row_digests = {name: hashlib.sha256() for name in self._row_names}
         self._closed = False
         self._group = None
         self._tar = None
@@ -138,7 +155,7 @@ class ShardWriter:
                     name, shape=(0,) + spec.row_shape, dtype=spec.dtype,
                     chunks=(chunk_rows,) + spec.row_shape, fill_value=0,
                     compressors=[_compressor(compression_level)])
-                for name, spec in schema.ROW_ARRAYS.items()}
+                for name, spec in schema.ROW_ARRAYS.items() if name in self._row_names}
             self._compression_level = compression_level
         if "webdataset" in self.formats:
             self._tar = webdataset.TarWriter(str(self._temporary["webdataset"]), mtime=0)
@@ -169,21 +186,78 @@ class ShardWriter:
 
     def add_instance(self, instance: dict) -> int:
         """Adds one row to the instance table; returns its index for add_sample."""
-        self._check_open()
+        self._check_tokens_taken("add_instance")
+        return self._new_instance(instance)
+
+    def _new_instance(self, instance: dict) -> int:
         self._instances.append(schema.normalize_instance(
             instance, f"{self._where} instance {len(self._instances)}"))
         return len(self._instances) - 1
 
+    def _check_tokens_taken(self, method: str) -> None:
+        self._check_open()
+        if self.schema_version != 1:
+            raise StorageError(f"{self._where}: a schema v{self.schema_version} shard stores "
+                               f"plans, not token rows: use add_plan, not {method}")
+
+    def add_plan(self, grid_obstacles: Any, starts: Any, goals: Any, moves: Any, action: Any,
+                 keep: Any, instance: dict) -> int:
+        """Adds one solved instance from its plan; returns its instance index.
+
+        grid_obstacles bool [H, W]; starts, goals int [N, 2] (row, col); moves [T, N]: the
+        executed action ids (agent a moves by moves[t, a] from step t to t + 1); action
+        [T, N]: the labels (the expert's, equal to moves for expert data); keep: the rising
+        steps that become samples. v1 stores their tokens, v2 the plan and their labels.
+        """
+        self._check_open()
+        from storage import plans  # imports the tokenizer: only for plans
+
+        where = f"{self._where} instance {len(self._instances)}"
+        plans.check_tokenizer_version(self.attrs["tokenizer_version"], self._where)
+        plan = plans.checked_plan(grid_obstacles, starts, goals, moves, where)
+        action = np.asarray(action)
+        if action.shape != plan.moves.shape:
+            raise StorageError(f"{where}: action has shape {action.shape}, moves "
+                               f"{plan.moves.shape}; both are [T, N]")
+        keep = np.asarray(keep)
+        if keep.ndim != 1 or (keep.size and (keep.dtype.kind not in "iu" or keep[0] < 0
+                                             or keep[-1] >= plan.steps
+                                             or (np.diff(keep) <= 0).any())):
+            raise StorageError(f"{where}: keep must be rising distinct steps in "
+                               f"0..{plan.steps - 1}, got {keep.tolist()[:8]}...")
+        keep = keep.astype(np.int64)
+        obs = adj = None
+        if self.schema_version == 1 or self._tar is not None:
+            try:
+                obs, adj = plans.tokenize(plan, keep)
+            except ValueError as error:  # what the plan checks leave to the tokenizer
+                raise StorageError(f"{where}: {error}") from None
+            obs, adj = obs.reshape(-1, schema.NUM_TOKENS), adj.reshape(-1, schema.NUM_SLOTS)
+        index = self._new_instance(instance)
+        agents = len(plan.starts)
+        try:
+            if self._instances[index]["agents"] != agents:
+                raise StorageError(f"{where}: instance says agents="
+                                   f"{self._instances[index]['agents']} but the plan has {agents}")
+            self._add_samples(obs, action[keep].reshape(-1), adj, [agents] * len(keep),
+                              [index] * len(keep), keep.tolist())
+        except StorageError:
+            self._instances.pop()
+            raise
+        if self.schema_version == schema.PLANS_VERSION:
+            self._plans.append(plan)
+        return index
+
     def add_trajectory(self, obs: Any, action: Any, adj: Any, instance: dict) -> int:
         """Adds the T samples of one solved instance (obs [T,N,256], action [T,N],
         adj [T,N,13]) and its instance row; returns the instance index."""
-        self._check_open()
+        self._check_tokens_taken("add_trajectory")
         obs, action, adj = np.asarray(obs), np.asarray(action), np.asarray(adj)
         if obs.ndim != 3 or action.shape != obs.shape[:2] or adj.shape[:2] != obs.shape[:2]:
             raise StorageError(f"{self._where}: trajectory shapes obs {obs.shape}, action "
                                f"{action.shape}, adj {adj.shape} do not agree on [T, N]")
         steps, agents = obs.shape[:2]
-        index = self.add_instance(instance)
+        index = self._new_instance(instance)
         if self._instances[index]["agents"] != agents:
             self._instances.pop()
             raise StorageError(f"{self._where}: instance says agents="
@@ -199,17 +273,19 @@ class ShardWriter:
 
     def add_sample(self, obs: Any, action: Any, adj: Any, instance_index: int, t: int) -> None:
         """Adds one sample: the n agent rows of step t of instance `instance_index`."""
-        self._check_open()
+        self._check_tokens_taken("add_sample")
         rows = len(np.asarray(action))
         self._add_samples(obs, action, adj, [rows], [instance_index], [t])
 
     def _add_samples(self, obs: Any, action: Any, adj: Any, counts: list[int],
                      instance_indices: list[int], steps: list[int]) -> None:
+        """obs and adj are None for a v2 shard without webdataset: nothing needs its tokens."""
         first = self.num_samples
         where = f"{self._where} sample {first}"
         total = sum(counts)
         arrays = {name: schema.as_rows(name, values, total, where)
-                  for name, values in (("obs", obs), ("action", action), ("adj", adj))}
+                  for name, values in (("obs", obs), ("action", action), ("adj", adj))
+                  if values is not None}
         for index, t, n in zip(instance_indices, steps, counts):
             if not 0 <= index < len(self._instances):
                 raise StorageError(f"{where}: instance index {index} not in the table "
@@ -219,15 +295,16 @@ class ShardWriter:
                                    f"{self._instances[index]['agents']} agents")
             if not 0 <= t <= np.iinfo(np.int16).max:
                 raise StorageError(f"{where}: step t={t} outside 0..32767")
-        problems = schema.check_arrays(arrays["obs"], arrays["action"], arrays["adj"],
-                                       np.concatenate([[0], np.cumsum(counts)]))
+        problems = (schema.check_arrays(arrays["obs"], arrays["action"], arrays["adj"],
+                                        np.concatenate([[0], np.cumsum(counts)]))
+                    if "obs" in arrays else schema.check_actions(arrays["action"], "row"))
         if problems:
             raise StorageError(f"{where}: {problems[0]}")
         if self._tar is not None:
             self._write_records(arrays, counts, instance_indices, steps)
-        for name, array in arrays.items():
-            self._row_digests[name].update(array.data)
-            self._pending[name].append(array)
+        for name in self._row_names:
+            self._row_digests[name].update(arrays[name].data)
+            self._pending[name].append(arrays[name])
         self._pending_rows += total
         self._sample_ptr.extend((self.num_agent_rows + np.cumsum(counts)).tolist())
         self._sample_instance.extend(instance_indices)
@@ -245,7 +322,7 @@ class ShardWriter:
                 "__key__": f"{sample:09d}",
                 "obs.npy": arrays["obs"][rows], "action.npy": arrays["action"][rows],
                 "adj.npy": arrays["adj"][rows],
-                "meta.json": {"schema_version": schema.SCHEMA_VERSION, "shard": self.name,
+                "meta.json": {"schema_version": self.schema_version, "shard": self.name,
                               "sample": sample, "instance_index": index, "t": t,
                               "instance": self._instances[index]},
             })
@@ -279,6 +356,10 @@ class ShardWriter:
                 "sample_instance": np.asarray(self._sample_instance, dtype=np.int32),
                 "sample_t": np.asarray(self._sample_t, dtype=np.int16),
             }
+            if self.schema_version == schema.PLANS_VERSION:
+                from storage import plans
+
+                sample_arrays.update(plans.plan_arrays(self._plans))
             sha = {name: digest.hexdigest() for name, digest in self._row_digests.items()}
             sha.update({name: schema.array_sha256(a) for name, a in sample_arrays.items()})
             sha[schema.INSTANCES_KEY] = schema.instances_sha256(self._instances)
@@ -288,7 +369,7 @@ class ShardWriter:
                 self._finish_zarr(sample_arrays, counts, sha)
             if self._tar is not None:
                 self._tar.close()
-            entry = {"name": self.name, "schema_version": schema.SCHEMA_VERSION,
+            entry = {"name": self.name, "schema_version": self.schema_version,
                      "formats": list(self.formats), **counts, "attrs": self.attrs,
                      "sha256": sha, "files": {}, "statistics": statistics(self._instances,
                                                                           sample_arrays)}
@@ -305,14 +386,15 @@ class ShardWriter:
             self._discard()
             raise
 
-    def _finish_zarr(self, sample_arrays: dict, counts: dict, sha: dict) -> None:
+    def _finish_zarr(self, whole_arrays: dict, counts: dict, sha: dict) -> None:
+        """Row arrays flushed; the sample (and v2 plan) arrays written whole."""
         self._flush(whole_chunks_only=False)
-        for name, array in sample_arrays.items():
+        for name, array in whole_arrays.items():
             self._group.create_array(name, data=array,
-                                     chunks=(max(1, min(len(array), 1 << 20)),),
+                                     chunks=(max(1, min(len(array), 1 << 20)),) + array.shape[1:],
                                      compressors=[_compressor(self._compression_level)])
         self._group.attrs.update({
-            "schema_version": schema.SCHEMA_VERSION, "shard": self.name,
+            "schema_version": self.schema_version, "shard": self.name,
             "package_version": package_version(), "counts": counts, "sha256": sha,
             "instances": schema.instance_columns(self._instances), **self.attrs})
 

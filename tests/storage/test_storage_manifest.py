@@ -55,8 +55,8 @@ def test_bad_manifests_give_clear_errors(tmp_path):
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(storage.ManifestError, match="unreadable manifest"):
         storage.Manifest.load(tmp_path)
-    (tmp_path / "manifest.json").write_text(json.dumps({"schema_version": 2}))
-    with pytest.raises(storage.SchemaVersionError, match="manifest.json: schema version 2"):
+    (tmp_path / "manifest.json").write_text(json.dumps({"schema_version": 3}))
+    with pytest.raises(storage.SchemaVersionError, match="manifest.json: schema version 3"):
         storage.Manifest.load(tmp_path)
 
 
