@@ -43,6 +43,7 @@ def _add_generate_flags(p: argparse.ArgumentParser) -> None:
     flag("--max-episode-steps", "drop plans longer than this", metavar="T")
     flag("--max-wait-fraction", "cap on the share of wait actions per instance", metavar="F")
     flag("--format", "shard formats: zarr, webdataset", metavar="F,F")
+    flag("--schema", "storage schema: 1 (tokens) or 2 (plans, tokens regenerated on read)", metavar="V")
     flag("--shard-size", "samples per shard", metavar="N")
     flag("--shard-instances", "kept instances per shard (with --instances)", metavar="N")
     flag("--seed", "dataset seed", metavar="S")

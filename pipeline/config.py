@@ -22,6 +22,7 @@ import yaml
 
 EXPERT_MODES = ("lacam*", "lacam", "pibt")
 FORMATS = ("zarr", "webdataset")
+SCHEMAS = (1, 2)  # storage schema versions: 1 tokens, 2 plans (docs/storage.md)
 DEFAULT_OUT = "./data/default"
 MIX_TOLERANCE = 1e-6
 
@@ -47,6 +48,7 @@ class GenerateConfig:
     max_episode_steps: int = 128  # plans longer than this are dropped
     max_wait_fraction: float | None = None  # cap on the share of wait actions per instance
     format: tuple[str, ...] = FORMATS
+    schema: int = 1  # storage schema of the shards: 1 (tokens) or 2 (plans, ~1 B per agent row)
     shard_size: int = 512  # samples per shard (with `samples`)
     shard_instances: int = 16  # kept instances per shard (with `instances`)
     seed: int = 0
@@ -72,8 +74,12 @@ class GenerateConfig:
         return self.max_iterations is not None
 
     def content(self) -> dict[str, Any]:
-        """The fields that decide the dataset, as plain JSON values."""
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name not in RUN_FIELDS}
+        """The fields that decide the dataset, as plain JSON values; `schema` is stored as
+        "schema_version", the key datasets made before schema 2 carry (so their hash holds)."""
+        values = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
+                  if f.name not in RUN_FIELDS and f.name != "schema"}
+        values["schema_version"] = self.schema
+        return values
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
@@ -282,6 +288,13 @@ def _check_format(value: Any, origin: str) -> tuple[str, ...]:
     return formats
 
 
+def _check_schema(value: Any, origin: str) -> int:
+    number = _int(value, origin)
+    if number not in SCHEMAS:
+        raise ConfigError(f"{origin}: unknown storage schema {value!r} (choose from {', '.join(map(str, SCHEMAS))})")
+    return number
+
+
 def _check_map_params(value: Any, origin: str) -> dict[str, dict[str, Any]]:
     if value is None:
         return {}
@@ -317,6 +330,7 @@ _CHECKS = {
     "max_episode_steps": lambda v, o: _int(v, o),
     "max_wait_fraction": lambda v, o: _float(v, o, 0.0, 1.0, optional=True),
     "format": _check_format,
+    "schema": _check_schema,
     "shard_size": lambda v, o: _int(v, o),
     "shard_instances": lambda v, o: _int(v, o),
     "seed": lambda v, o: _int(v, o, minimum=0),

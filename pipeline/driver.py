@@ -56,7 +56,8 @@ def generate(prepared: Prepared, log: TextIO | None = None, out: TextIO | None =
     config = prepared.config
     started = time.monotonic()
     started_ray = _connect_ray(config.address, config.workers, log)  # before anything is written
-    run = _Run(prepared, storage.Manifest.create(config.out, config=prepared.content), log)  # loads it to resume
+    run = _Run(prepared, storage.Manifest.create(config.out, config=prepared.content,
+                                                  schema_version=config.schema), log)  # loads it to resume
     previous_handler = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
         run.execute()

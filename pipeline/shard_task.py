@@ -1,9 +1,10 @@
-"""One shard task: (map type, shard id) -> maps -> instances -> expert -> tokens -> one shard.
+"""One shard task: (map type, shard id) -> maps -> instances -> expert -> plans -> one shard.
 
 Plain Python (the driver wraps it in a Ray task), so it runs and is tested without Ray.
 Instances are drawn one after another from the shard's seed sequence (attempt 0, 1, 2, ...);
-each is solved by the expert with one distance table shared with the tokenizer, filtered, and
-written, until the shard holds its target of samples or kept instances. The last instance of a
+each is solved by the expert, its moves filtered (wait cap), and its plan written with
+ShardWriter.add_plan, which tokenizes the kept steps where the shard stores tokens (schema 1,
+or webdataset records) and nothing for schema 2 in zarr alone; this goes on until the shard holds its target of samples or kept instances. The last instance of a
 samples shard is subsampled to land exactly on the target.
 """
 
@@ -15,18 +16,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import expert
 import mapf
 import storage
-import tokenizer
 from pipeline.config import GenerateConfig
 from pipeline.faults import Fault, InjectedFault
 from pipeline.filters import balanced_timesteps, subsample_timesteps
 from pipeline.plan import ShardSpec
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.stats import ShardStats
+from storage.plans import moves_from_paths
 from storage.writer import TMP_MARK, shard_paths
 
 # Exceptions worth a retry: the file system or memory may do better next time. Anything else
@@ -64,7 +63,8 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
     spec, config = job.spec, job.config
     stats = ShardStats()
     discard_leftovers(job.dataset_dir, spec.name)
-    writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs)
+    writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs,
+                                 schema_version=config.schema)
     try:
         collected = 0  # samples or kept instances, as spec.unit says
         attempt = draws_since_keep = 0
@@ -105,7 +105,10 @@ def _make_instance(
     sample_budget: int | None,
     stats: ShardStats,
 ) -> int:
-    """Draw, solve, tokenize, filter and write one instance; return the samples written (0 = dropped)."""
+    """Draw, solve, filter and write one instance; return the samples written (0 = dropped).
+
+    The stats' tokenizer_seconds cover the moves and the wait filter; tokenizing (when the
+    shard stores tokens) happens in add_plan, counted in write_seconds."""
     stats.drawn += 1
     t0 = time.perf_counter()
     grid = mapf.generate_map(map_type, seeds.map_seed, **config.map_params.get(map_type, {}))
@@ -143,7 +146,7 @@ def _make_instance(
         stats.too_long += 1
         return 0
 
-    obs, adj, actions = tokenizer.Context(grid, goals, distances=distances).tokenize_trajectory(solution.paths)
+    actions = moves_from_paths(solution.paths)  # expert data: label = executed move
     keep = balanced_timesteps(actions, config.max_wait_fraction)
     stats.capped_samples += len(actions) - len(keep)
     if sample_budget is not None:
@@ -165,7 +168,7 @@ def _make_instance(
         "solve_ms": float(solution.total_ms),
         "optimal": bool(solution.optimal),
     }
-    _write(writer, obs, actions, adj, instance, keep)
+    writer.add_plan(grid.obstacles, starts, goals, actions, actions, keep, instance)
     stats.write_seconds += time.perf_counter() - t4
 
     stats.kept += 1
@@ -177,23 +180,6 @@ def _make_instance(
     stats.soc += int(solution.soc)
     stats.lower_bound += int(solution.lower_bound)
     return len(keep)
-
-
-def _write(
-    writer: storage.ShardWriter,
-    obs: np.ndarray,
-    actions: np.ndarray,
-    adj: np.ndarray,
-    instance: dict[str, Any],
-    keep: np.ndarray,
-) -> None:
-    """All kept timesteps of one instance, with their original step numbers."""
-    if len(keep) == len(actions):
-        writer.add_trajectory(obs, actions, adj, instance)
-        return
-    index = writer.add_instance(instance)
-    for t in keep.tolist():
-        writer.add_sample(obs[t], actions[t], adj[t], index, t)
 
 
 def discard_leftovers(dataset_dir: str | Path, shard: str) -> None:

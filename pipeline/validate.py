@@ -51,7 +51,6 @@ def prepare(config: GenerateConfig) -> Prepared:
     content = config.content()
     content["benchmark"] = {"maps": len(hashes), "digest": _digest(sorted(hashes))}
     content["tokenizer_version"] = tokenizer.vocab.TOKENIZER_VERSION
-    content["schema_version"] = storage.SCHEMA_VERSION
     check_output_folder(config.out)
     check_existing_dataset(config.out, content)
     if config.address:

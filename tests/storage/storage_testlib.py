@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-import numpy as np
+import json
 
-from storage import Manifest, ShardWriter
+import numpy as np
+import zarr
+
+from storage import Manifest, ShardWriter, schema
+from storage.writer import path_bytes
 
 TOKENIZER_VERSION = 1
+SHARD = "shard-0000"  # the first shard of make_dataset
 CONFIG = {"maps": ["random"], "seed": 7}
 
 
@@ -51,3 +56,35 @@ def make_dataset(root, shards: int = 4, seed: int = 0, val_fraction: float = 0.3
     for k in range(shards):
         write_shard(root, manifest, f"shard-{k:04d}", rng, **options)
     return Manifest.load(root)
+
+
+def edit_manifest(root, change) -> None:
+    """Changes the manifest's JSON; totals are recomputed so only the change is wrong."""
+    manifest = Manifest.load(root)
+    change(manifest.data)
+    manifest._recompute()
+    (root / "manifest.json").write_text(json.dumps(manifest.data))
+
+
+def entry_of(data: dict, shard: str = SHARD) -> dict:
+    return next(e for e in data["shards"] if e["name"] == shard)
+
+
+def plant_zarr(root, name: str, change, keep_checksums: bool = True, shard: str = SHARD) -> None:
+    """Changes array `name` of a zarr shard in place; with keep_checksums the attributes
+    and manifest are updated to match, so only the invariant checks can notice."""
+    group = zarr.open_group(root / "zarr" / f"{shard}.zarr", mode="r+")
+    array = group[name][:]
+    change(array)
+    group[name][:] = array
+    sha = dict(group.attrs["sha256"])
+    if keep_checksums:
+        sha[name] = schema.array_sha256(array)
+        group.attrs["sha256"] = sha
+    size = path_bytes(root / "zarr" / f"{shard}.zarr")
+
+    def update(data):
+        entry = entry_of(data, shard)
+        entry["sha256"] = sha
+        entry["files"]["zarr"]["bytes"] = size
+    edit_manifest(root, update)

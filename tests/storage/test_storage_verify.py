@@ -11,11 +11,9 @@ import pytest
 import zarr
 
 import storage
-from storage import schema
-from storage.writer import file_sha256, path_bytes
-from storage_testlib import make_dataset
+from storage.writer import file_sha256
+from storage_testlib import SHARD, edit_manifest, entry_of, make_dataset, plant_zarr
 
-SHARD = "shard-0000"
 
 
 def _dataset(root, fmt: str):
@@ -33,38 +31,6 @@ def zarr_root(tmp_path):
 @pytest.fixture
 def wds_root(tmp_path):
     return _dataset(tmp_path, "webdataset")
-
-
-def _edit_manifest(root, change) -> None:
-    """Changes the manifest's JSON; totals are recomputed so only the change is wrong."""
-    manifest = storage.Manifest.load(root)
-    change(manifest.data)
-    manifest._recompute()
-    (root / "manifest.json").write_text(json.dumps(manifest.data))
-
-
-def _entry(data: dict) -> dict:
-    return next(e for e in data["shards"] if e["name"] == SHARD)
-
-
-def plant_zarr(root, name: str, change, keep_checksums: bool = True) -> None:
-    """Changes array `name` of the zarr shard in place; with keep_checksums the attributes
-    and manifest are updated to match, so only the invariant checks can notice."""
-    group = zarr.open_group(root / "zarr" / f"{SHARD}.zarr", mode="r+")
-    array = group[name][:]
-    change(array)
-    group[name][:] = array
-    sha = dict(group.attrs["sha256"])
-    if keep_checksums:
-        sha[name] = schema.array_sha256(array)
-        group.attrs["sha256"] = sha
-    size = path_bytes(root / "zarr" / f"{SHARD}.zarr")
-
-    def update(data):
-        entry = _entry(data)
-        entry["sha256"] = sha
-        entry["files"]["zarr"]["bytes"] = size
-    _edit_manifest(root, update)
 
 
 def _errors(root) -> list[str]:
@@ -119,7 +85,7 @@ def test_a_changed_byte_breaks_the_checksum(zarr_root):
 
 
 def test_counts_disagreeing_with_the_manifest_are_caught(zarr_root):
-    _edit_manifest(zarr_root, lambda data: _entry(data).update(samples=_entry(data)["samples"] + 1))
+    edit_manifest(zarr_root, lambda data: entry_of(data).update(samples=entry_of(data)["samples"] + 1))
     _assert_found(zarr_root, "the manifest says")
 
 
@@ -163,9 +129,9 @@ def _rewrite_tar(root, change) -> None:
     path.write_bytes(buffer.getvalue())
 
     def update(data):
-        _entry(data)["files"]["webdataset"].update(bytes=path.stat().st_size,
+        entry_of(data)["files"]["webdataset"].update(bytes=path.stat().st_size,
                                                    sha256=file_sha256(path))
-    _edit_manifest(root, update)
+    edit_manifest(root, update)
 
 
 def test_a_flipped_tar_byte_breaks_the_tar_checksum(wds_root):
