@@ -42,6 +42,8 @@ def assert_refused(args: list[str], capsys, message: str, out: Path) -> None:
         (["--expert", "astar"], "unknown expert 'astar'"),
         (["--format", "hdf5"], "unknown format 'hdf5'"),
         (["--agents", "0"], "agent counts must be positive"),
+        (["--schema", "3"], "--schema: unknown storage schema '3' (choose from 1, 2)"),
+        (["--schema", "two"], "--schema: expected an integer, got 'two'"),
         (["--config", "/nonexistent/gen.yaml"], "cannot read config /nonexistent/gen.yaml"),
     ],
 )

@@ -154,3 +154,28 @@ def test_a_rerun_makes_a_damaged_finished_shard_again(small_dataset, tmp_path, l
     assert f"finished shard {shard} fails its checks (shard '{shard}' (webdataset): tar file SHA-256" in err and "(1 to make)" in err
     assert shard_contents(copy) == shard_contents(small_dataset)
     assert run_main(["verify", str(copy)]) == 0
+
+
+def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
+    """The same command with --schema 1 and --schema 2: plans stored, the same batches read."""
+    args = ["--maps", "mazes,random", "--mix", "0.5,0.5", "--instances", "4", "--shard-instances", "2",
+            "--max-wait-fraction", "0.2", *COMMON]
+    batches = {}
+    for schema in (1, 2):
+        out = tmp_path / f"v{schema}"
+        with redirect_stdout(io.StringIO()):
+            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(out)]) == 0
+            assert run_main(["verify", str(out)]) == 0
+        manifest = storage.Manifest.load(out)
+        assert manifest.schema_version == manifest.config["schema_version"] == schema
+        assert {entry["schema_version"] for entry in manifest.shards} == {schema}
+        for fmt in storage.FORMATS:
+            stream = storage.ShardStream(out, "all", fmt, seed=1)
+            batches[schema, fmt] = list(storage.StreamLoader(stream, batch_size=8))
+    reference = batches[1, "zarr"]
+    assert reference
+    for batch in batches.values():
+        assert len(batch) == len(reference)
+        assert all(x[k].equal(y[k]) for x, y in zip(batch, reference) for k in x)
+    sizes = {s: storage.Manifest.load(tmp_path / f"v{s}").totals["bytes"]["zarr"] for s in (1, 2)}
+    assert sizes[2] < sizes[1]
