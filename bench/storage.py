@@ -1,11 +1,15 @@
 """Storage benchmark: bytes per agent row, write rate, read rate into collated batches.
 
     python bench/storage.py [--instances 400] [--shards 4] [--epochs 4] [--seed 0]
+                            [--datasets DIR,DIR,...]
 
 Rows come from bench/storage_rows.py: the real tokenizer on generated maps and instances,
-with conflict-free random shortest-path motion (see its docstring). Rates are per CPU-second
-of this process and its DataLoader workers, since the machine is shared.
-Prints three tables and writes bench/results/storage.json (machine, date, commit).
+with conflict-free random shortest-path motion (see its docstring); schema v1 stores their
+tokens, schema v2 the plans they come from (regenerated into the same tokens on read).
+Rates are per CPU-second of this process and its DataLoader workers, since the machine is
+shared. `--datasets`: also size and read (one epoch, no workers) these generated datasets,
+e.g. the same `pipeline generate` run with --schema 1 and --schema 2.
+Prints its tables and writes bench/results/storage.json (machine, date, commit).
 """
 
 from __future__ import annotations
@@ -61,7 +65,7 @@ def make_rows(instances: int, seed: int):
 
 def codec_table(trajectories) -> list[dict]:
     """Each codec and chunk size on the row arrays, as zarr arrays on disk."""
-    rows = {name: np.concatenate([t[i].reshape(-1, *t[i].shape[2:]) for t in trajectories])
+    rows = {name: np.concatenate([t.rows[i].reshape(-1, *t.rows[i].shape[2:]) for t in trajectories])
             for i, name in enumerate(("obs", "action", "adj"))}
     count = len(rows["action"])
     results = []
@@ -90,45 +94,75 @@ def codec_table(trajectories) -> list[dict]:
     return results
 
 
-def _write_shard(root: Path, name: str, formats, trajectories, config_hash: str) -> dict:
+# (label, format, schema version) of each layout measured
+LAYOUTS = (("zarr", "zarr", 1), ("webdataset", "webdataset", 1), ("zarr v2", "zarr", 2))
+
+
+def _write_shard(root: Path, name: str, formats, trajectories, config_hash: str,
+                 version: int) -> dict:
     writer = storage.ShardWriter(root, name, formats, {"tokenizer_version": 1,
-                                                       "config_hash": config_hash})
+                                                       "config_hash": config_hash},
+                                 schema_version=version)
     for trajectory in trajectories:
-        writer.add_trajectory(*trajectory)
+        if version == 1:
+            writer.add_trajectory(*trajectory.rows)
+        else:
+            writer.add_plan(*trajectory.plan)
     return writer.close()
 
 
+def _manifest(root: Path, version: int) -> storage.Manifest:
+    return storage.Manifest.create(root, {"bench": "storage"}, val_fraction=0.0,
+                                   schema_version=version)
+
+
 def write_table(root: Path, trajectories) -> list[dict]:
-    """One shard per format with ShardWriter's defaults: size on disk and write rate."""
+    """One shard per layout with ShardWriter's defaults: size on disk and write rate."""
     results = []
-    for fmt in storage.FORMATS:
-        manifest = storage.Manifest.create(root / fmt, {"bench": "storage"}, val_fraction=0.0)
+    for label, fmt, version in LAYOUTS:
+        folder = root / label.replace(" ", "-")
+        manifest = _manifest(folder, version)
         with Timer() as timer:
-            entry = _write_shard(root / fmt, "s0", (fmt,), trajectories, manifest.config_hash)
-        results.append({"format": fmt,
+            entry = _write_shard(folder, "s0", (fmt,), trajectories, manifest.config_hash, version)
+        results.append({"format": label,
                         "bytes_per_row": entry["files"][fmt]["bytes"] / entry["agent_rows"],
                         "write_rows_per_cpu_s": entry["agent_rows"] / timer.cpu})
     return results
 
 
-def read_table(root: Path, trajectories, shards: int, epochs: int, batch_size: int) -> list[dict]:
+def _read(root: Path, fmt: str, workers: int, epochs: int, batch_size: int) -> dict:
     """Agent rows/s from ShardStream through StreamLoader into collated batches."""
-    manifest = storage.Manifest.create(root, {"bench": "storage"}, val_fraction=0.0)
-    for shard in range(shards):
-        manifest.add_shard(_write_shard(root, f"s{shard}", storage.FORMATS, trajectories,
-                                        manifest.config_hash))
+    stream = storage.ShardStream(root, "train", fmt, shuffle_buffer=4096, seed=0, epochs=epochs)
+    loader = storage.StreamLoader(stream, batch_size=batch_size, num_workers=workers)
+    with Timer() as timer:
+        rows = sum(len(batch["action"]) for batch in loader)
+    return {"workers": workers, "rows": rows, "rows_per_wall_s": rows / timer.wall,
+            "rows_per_cpu_s": rows / timer.cpu, "rows_per_main_cpu_s": rows / timer.main}
+
+
+def read_table(root: Path, trajectories, shards: int, epochs: int, batch_size: int) -> list[dict]:
+    """Every layout, with 0 and 2 DataLoader workers."""
+    for version in (1, 2):
+        folder = root / f"v{version}"
+        manifest = _manifest(folder, version)
+        formats = storage.FORMATS if version == 1 else ("zarr",)
+        for shard in range(shards):
+            manifest.add_shard(_write_shard(folder, f"s{shard}", formats, trajectories,
+                                            manifest.config_hash, version))
+    return [{"format": label, **_read(root / f"v{version}", fmt, workers, epochs, batch_size)}
+            for label, fmt, version in LAYOUTS for workers in (0, 2)]
+
+
+def dataset_table(folders: list[Path], batch_size: int) -> list[dict]:
+    """Generated datasets: zarr bytes per agent row, one epoch read without workers."""
     results = []
-    for fmt in storage.FORMATS:
-        for workers in (0, 2):
-            stream = storage.ShardStream(root, "train", fmt, shuffle_buffer=4096, seed=0,
-                                         epochs=epochs)
-            loader = storage.StreamLoader(stream, batch_size=batch_size, num_workers=workers)
-            with Timer() as timer:
-                rows = sum(len(batch["action"]) for batch in loader)
-            results.append({"format": fmt, "workers": workers, "rows": rows,
-                            "rows_per_wall_s": rows / timer.wall,
-                            "rows_per_cpu_s": rows / timer.cpu,
-                            "rows_per_main_cpu_s": rows / timer.main})
+    for folder in folders:
+        manifest = storage.Manifest.load(folder)
+        totals = manifest.totals
+        results.append({"dataset": str(folder), "schema": manifest.schema_version,
+                        "agent_rows": totals["agent_rows"],
+                        "bytes_per_row": totals["bytes"]["zarr"] / totals["agent_rows"],
+                        **_read(folder, "zarr", 0, 1, batch_size)})
     return results
 
 
@@ -148,12 +182,14 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=4, help="epochs read per measurement")
     parser.add_argument("--batch-size", type=int, default=32, help="samples per batch")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--datasets", default="", help="generated dataset folders to size and "
+                        "read too, comma-separated")
     parser.add_argument("--out", type=Path, help="result file (default: bench/results/storage.json)")
     args = parser.parse_args()
 
     trajectories = make_rows(args.instances, args.seed)
-    rows = sum(t[1].size for t in trajectories)
-    waits = sum(int((t[1] == 0).sum()) for t in trajectories) / rows
+    rows = sum(t.rows[1].size for t in trajectories)
+    waits = sum(int((t.rows[1] == 0).sum()) for t in trajectories) / rows
     info = benchlib.machine()
     print(f"{benchlib.machine_text(info)}; {rows} agent rows from {args.instances} tokenized random instances "
           f"({waits:.0%} waits)")
@@ -170,10 +206,15 @@ def main() -> None:
         print_table(f"ShardStream -> collated batches of {args.batch_size} samples", reads,
                     ["format", "workers", "rows", "rows_per_wall_s", "rows_per_cpu_s",
                      "rows_per_main_cpu_s"])
+    datasets = dataset_table([Path(d) for d in args.datasets.split(",") if d], args.batch_size)
+    if datasets:
+        print_table("generated datasets (zarr, one epoch, 0 workers)", datasets,
+                    ["dataset", "schema", "agent_rows", "bytes_per_row", "rows_per_wall_s",
+                     "rows_per_cpu_s"])
     out = benchlib.write_results("storage", {
         "agent_rows": rows, "wait_share": waits,
         "rows": "tokenizer on random instances, random shortest-path motion (bench/storage_rows.py)", "codecs": codecs, "write": writes,
-        "read": reads}, info=info, out=args.out)
+        "read": reads, "datasets": datasets}, info=info, out=args.out)
     print(f"\nwrote {out}")
 
 

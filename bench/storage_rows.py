@@ -8,9 +8,12 @@ do not deadlock); the walk stops after 256 steps or once it stalls (more than ha
 agents waiting for 8 steps in a row, which single-width maze corridors cause). tokenizer.Context tokenizes the paths
 exactly as the pipeline does. Then, as LC-MAPF's data (and the pipeline's balancing) does,
 the most wait-heavy timesteps are dropped until at most 20% of the actions are waits.
+Each walk is given both ways: as token rows (schema v1) and as the plan they come from (v2).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -65,9 +68,14 @@ def _balanced_steps(action: np.ndarray) -> np.ndarray:
     return np.sort(order[dropped:])
 
 
-def trajectory(rng: np.random.Generator, agents: int):
-    """(obs [T,N,256], action [T,N], adj [T,N,13], instance dict) of one walk,
-    wait-balanced (so its T steps need not be consecutive)."""
+@dataclass(frozen=True)
+class Walk:
+    rows: tuple  # ShardWriter.add_trajectory's (obs [K,N,256], action [K,N], adj [K,N,13], instance)
+    plan: tuple  # ShardWriter.add_plan's (obstacles, starts, goals, moves, action, keep, instance)
+
+
+def trajectory(rng: np.random.Generator, agents: int) -> Walk:
+    """One walk, wait-balanced (so its K kept steps need not be consecutive)."""
     map_type = rng.choice([name for name, _ in MAP_MIX], p=[p for _, p in MAP_MIX])
     seed = int(rng.integers(2**31))
     grid = mapf.generate_map(map_type, seed)
@@ -87,4 +95,5 @@ def trajectory(rng: np.random.Generator, agents: int):
     instance = dict(map_type=str(map_type), map_hash=mapf.map_hash(grid), seed=seed,
                     agents=agents, cost=int(arrivals.sum()), lower_bound=lower_bound,
                     makespan=len(paths) - 1, solve_ms=0.0, optimal=False)
-    return obs[keep], action[keep], adj[keep], instance
+    return Walk((obs[keep], action[keep], adj[keep], instance),
+                (grid.obstacles, starts, goals, action, action, keep, instance))

@@ -93,6 +93,7 @@ class ZarrShard:
         if self.schema_version == schema.PLANS_VERSION:
             from storage import plans  # imports the tokenizer: only for v2 shards
 
+            self.action = self._read_whole("action")  # 1 byte a row: a block read decodes nothing
             try:
                 plans.check_tokenizer_version(self.attrs.get("tokenizer_version"), self.where)
                 self.plans = plans.PlanTable({name: self._read_whole(name)
@@ -109,18 +110,18 @@ class ZarrShard:
 
     def read(self, s0: int, s1: int) -> Block:
         r0, r1 = int(self.sample_ptr[s0]), int(self.sample_ptr[s1])
-        try:
-            rows = {name: self.arrays[name][r0:r1]
-                    for name in schema.STORED_ROW_ARRAYS[self.schema_version]}
-        except Exception as error:
-            raise ShardError(f"{self.where}: cannot decode rows {r0}:{r1} ({error})") from None
+        ptr = self.sample_ptr[s0:s1 + 1] - r0
         if self.plans is not None:
             try:
-                rows["obs"], rows["adj"] = self.plans.tokens(self.sample_instance[s0:s1],
-                                                             self.sample_t[s0:s1])
+                obs, adj = self.plans.tokens(self.sample_instance[s0:s1], self.sample_t[s0:s1])
             except StorageError as error:
                 raise ShardError(str(error)) from None
-        return Block(rows["obs"], rows["action"], rows["adj"], self.sample_ptr[s0:s1 + 1] - r0)
+            return Block(obs, self.action[r0:r1], adj, ptr)
+        try:
+            obs, action, adj = (self.arrays[name][r0:r1] for name in schema.ROW_ARRAYS)
+        except Exception as error:
+            raise ShardError(f"{self.where}: cannot decode rows {r0}:{r1} ({error})") from None
+        return Block(obs, action, adj, ptr)
 
 
 def _load_npy(data: bytes, where: str) -> np.ndarray:
