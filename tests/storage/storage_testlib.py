@@ -88,3 +88,20 @@ def plant_zarr(root, name: str, change, keep_checksums: bool = True, shard: str 
         entry["sha256"] = sha
         entry["files"]["zarr"]["bytes"] = size
     edit_manifest(root, update)
+
+
+def first_batches(loader, count: int, fingerprint) -> list:
+    """fingerprint() of the first `count` batches of a loader."""
+    iterator = iter(loader)
+    batches = [fingerprint(next(iterator)) for _ in range(count)]
+    del iterator  # stops its workers
+    return batches
+
+
+def batches_after_resume(make_loader, stop: int, count: int, fingerprint) -> list:
+    """`count` batches of a loader resumed from the state of one that handed out `stop`."""
+    first = make_loader()
+    first_batches(first, stop, fingerprint)
+    resumed = make_loader()
+    resumed.load_state_dict(first.state_dict())
+    return first_batches(resumed, count, fingerprint)

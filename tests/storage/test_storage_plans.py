@@ -11,7 +11,8 @@ import mapf
 import storage
 import tokenizer
 from storage.plans import moves_from_paths
-from storage_testlib import CONFIG, SHARD, edit_manifest, entry_of, instance_row, plant_zarr
+from storage_testlib import (CONFIG, SHARD, batches_after_resume, edit_manifest, entry_of,
+                             first_batches, instance_row, plant_zarr)
 
 ATTRS = {"tokenizer_version": tokenizer.TOKENIZER_VERSION}
 
@@ -151,20 +152,8 @@ def test_resume_continues_the_same_v2_sequence(v2_root):
                                      block_samples=3)
         return storage.StreamLoader(stream, batch_size=4, num_workers=2)
 
-    iterator = iter(loader())
-    full = [_rows_of(next(iterator)) for _ in range(12)]
-    del iterator
-    first = loader()
-    iterator = iter(first)
-    for _ in range(5):
-        next(iterator)
-    state = first.state_dict()
-    del iterator
-    resumed = loader()
-    resumed.load_state_dict(state)
-    iterator = iter(resumed)
-    assert [_rows_of(next(iterator)) for _ in range(7)] == full[5:]
-    del iterator
+    full = first_batches(loader(), 12, _rows_of)
+    assert batches_after_resume(loader, 5, 7, _rows_of) == full[5:]
 
 
 @pytest.fixture

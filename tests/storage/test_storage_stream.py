@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import storage
-from storage_testlib import make_dataset
+from storage_testlib import batches_after_resume, first_batches, make_dataset
 
 
 def _fingerprint(obs: np.ndarray) -> bytes:
@@ -72,24 +72,9 @@ def test_resume_from_state_dict_continues_the_same_sequence(many_shards, num_wor
                                      epochs=None, block_samples=4)
         return storage.StreamLoader(stream, batch_size=5, num_workers=num_workers)
 
-    reference = loader()
-    iterator = iter(reference)
-    full = [_batch_samples(next(iterator)) for _ in range(40)]  # runs into a second epoch
-    del iterator
-
+    full = first_batches(loader(), 40, _batch_samples)  # runs into a second epoch
     for stop in (0, 7, 23):
-        first = loader()
-        iterator = iter(first)
-        for _ in range(stop):
-            next(iterator)
-        state = first.state_dict()
-        del iterator
-        resumed = loader()
-        resumed.load_state_dict(state)
-        iterator = iter(resumed)
-        rest = [_batch_samples(next(iterator)) for _ in range(40 - stop)]
-        assert rest == full[stop:]
-        del iterator
+        assert batches_after_resume(loader, stop, 40 - stop, _batch_samples) == full[stop:]
 
 
 def test_stream_tracks_itself_in_a_plain_loader_without_workers(many_shards):
