@@ -19,11 +19,12 @@ from storage.schema import StorageError
 
 HISTORY = tokenizer.vocab.HISTORY_LENGTH
 NO_MOVE = -1  # history entry before an agent's first move
-# Tokenize the whole trajectory (one C++ call, each cell's window distances computed once)
-# when at least this share of an instance's steps is asked for, else step by step: on expert
-# plans of the default mix, per-step calls on the third of steps kept under a 20% wait cap
-# cost about half of tokenizing every step (docs/benchmarks/storage.md).
-TRAJECTORY_SHARE = 0.6
+# Tokenize the trajectory up to the last step asked for (one C++ call) when at least this
+# share of those steps is asked for, else step by step. Measured on expert plans of the
+# default mix (docs/benchmarks/storage.md): step by step is faster up to ~90% of the steps
+# (1.8x at a third, the share a 20% wait cap keeps), since the trajectory pays the window
+# searches of every cell visited in between.
+TRAJECTORY_SHARE = 0.9
 MAX_SIDE = int(np.iinfo(np.int16).max)
 
 
@@ -219,22 +220,21 @@ class PlanTable:
         sample order: one tokenizer context per run of samples of one instance."""
         sample_instance = np.asarray(sample_instance, dtype=np.int64)
         sample_t = np.asarray(sample_t, dtype=np.int64)
-        agents = np.diff(self.arrays["agent_ptr"])
         runs = np.flatnonzero(np.diff(sample_instance)) + 1
         obs_parts, adj_parts = [], []
         for first, end in zip(np.concatenate([[0], runs]), np.concatenate([runs, [len(sample_t)]])):
             i = int(sample_instance[first])
             steps = sample_t[first:end]
-            if (steps >= self.steps[i]).any() or (steps < 0).any():
-                raise StorageError(f"{self.where}: instance {i} has {int(self.steps[i])} steps, "
-                                   f"a sample asks for step {int(steps.max())}")
+            if not 0 <= i < len(self) or (steps >= self.steps[i]).any() or (steps < 0).any():
+                raise StorageError(f"{self.where}: samples ask for instance {i}, steps "
+                                   f"{int(steps.min())}..{int(steps.max())}; the shard has "
+                                   f"{len(self)} instances")
             try:
                 obs, adj = tokenize(self.plan(i), steps)
-            except ValueError as error:  # the tokenizer's word on a damaged plan
+            except (ValueError, IndexError) as error:  # a damaged plan: moves > 4, bad positions
                 raise StorageError(f"{self.where}: instance {i}: {error}") from None
             obs_parts.append(obs.reshape(-1, schema.NUM_TOKENS))
             adj_parts.append(adj.reshape(-1, schema.NUM_SLOTS))
-            assert len(obs_parts[-1]) == len(steps) * agents[i]
         if not obs_parts:
             return (np.zeros((0, schema.NUM_TOKENS), np.uint8),
                     np.zeros((0, schema.NUM_SLOTS), np.int16))
