@@ -1,7 +1,8 @@
 """Shard schema, zarr and webdataset writers and readers, manifest, verification.
 
-Knows nothing of MAPF or training: it stores agent rows (tokens, action, adjacency) grouped
-into samples, with provenance, and streams them back.
+Knows nothing of training: it stores agent rows (tokens, action, adjacency) grouped into
+samples, with provenance, and streams them back. Schema v2 stores the plans the tokens come
+from instead; only storage.plans (imported on first use) knows MAPF and the tokenizer.
 """
 
 from storage.manifest import LockError, Manifest, ManifestError

@@ -14,6 +14,7 @@ import json
 import tarfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import zarr
@@ -21,6 +22,9 @@ import zarr
 from storage import schema
 from storage.schema import StorageError
 from storage.writer import path_bytes
+
+if TYPE_CHECKING:
+    from storage.plans import PlanTable
 
 RECORD_MEMBERS = ("obs.npy", "action.npy", "adj.npy", "meta.json")
 
@@ -89,18 +93,31 @@ class ZarrShard:
         if len(self.sample_ptr) != self.num_samples + 1 or self.sample_ptr[-1] != self.num_agent_rows:
             raise ShardError(f"{self.where}: sample_ptr does not cover the {self.num_agent_rows} rows")
         self.instances = schema.instance_rows(self.attrs.get(schema.INSTANCES_KEY), self.where)
-        self.plans = None
+        self._plans = None
+        self.action: np.ndarray | None = None  # v2: every label, loaded with the plans
         if self.schema_version == schema.PLANS_VERSION:
             from storage import plans  # imports the tokenizer: only for v2 shards
 
-            self.action = self._read_whole("action")  # 1 byte a row: a block read decodes nothing
             try:
                 plans.check_tokenizer_version(self.attrs.get("tokenizer_version"), self.where)
-                self.plans = plans.PlanTable({name: self._read_whole(name)
-                                              for name in schema.PLAN_ARRAYS},
-                                             self.instances, self.where)
             except StorageError as error:
                 raise ShardError(str(error)) from None
+
+    @property
+    def plans(self) -> PlanTable | None:
+        """v2: the shard's storage.plans.PlanTable, decoded on first use (a stream opens
+        every shard to count it, while each consumer reads only some); None for v1."""
+        if self._plans is None and self.schema_version == schema.PLANS_VERSION:
+            from storage import plans
+
+            self.action = self._read_whole("action")  # 1 byte a row: a block read decodes nothing
+            try:
+                self._plans = plans.PlanTable({name: self._read_whole(name)
+                                               for name in schema.PLAN_ARRAYS},
+                                              self.instances, self.where)
+            except StorageError as error:  # ShardErrors too: re-raised alike
+                raise ShardError(str(error)) from None
+        return self._plans
 
     def _read_whole(self, name: str) -> np.ndarray:
         try:
@@ -113,7 +130,7 @@ class ZarrShard:
         ptr = self.sample_ptr[s0:s1 + 1] - r0
         if self.plans is not None:
             try:
-                obs, adj = self.plans.tokens(self.sample_instance[s0:s1], self.sample_t[s0:s1])
+                obs, adj = self._plans.tokens(self.sample_instance[s0:s1], self.sample_t[s0:s1])
             except StorageError as error:
                 raise ShardError(str(error)) from None
             return Block(obs, self.action[r0:r1], adj, ptr)

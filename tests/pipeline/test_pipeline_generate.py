@@ -156,11 +156,23 @@ def test_a_rerun_makes_a_damaged_finished_shard_again(small_dataset, tmp_path, l
     assert run_main(["verify", str(copy)]) == 0
 
 
+def _samples(dataset: Path, fmt: str) -> list[bytes]:
+    """Every sample's rows (tokens, local adjacency, labels), sorted: shards finish, and so
+    enter the manifest, in any order."""
+    samples = []
+    for batch in storage.StreamLoader(storage.ShardStream(dataset, "all", fmt, seed=1), batch_size=8):
+        ptr = batch["sample_ptr"].tolist()
+        obs, adj, action = (batch[k].numpy() for k in ("obs", "adj", "action"))
+        samples += [obs[a:b].tobytes() + (adj[a:b] - a * (adj[a:b] >= 0)).tobytes() + action[a:b].tobytes()
+                    for a, b in zip(ptr, ptr[1:])]
+    return sorted(samples)
+
+
 def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
-    """The same command with --schema 1 and --schema 2: plans stored, the same batches read."""
+    """The same command with --schema 1 and --schema 2: plans stored, the same samples read."""
     args = ["--maps", "mazes,random", "--mix", "0.5,0.5", "--instances", "4", "--shard-instances", "2",
             "--max-wait-fraction", "0.2", *COMMON]
-    batches = {}
+    samples = {}
     for schema in (1, 2):
         out = tmp_path / f"v{schema}"
         with redirect_stdout(io.StringIO()):
@@ -170,12 +182,7 @@ def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
         assert manifest.schema_version == manifest.config["schema_version"] == schema
         assert {entry["schema_version"] for entry in manifest.shards} == {schema}
         for fmt in storage.FORMATS:
-            stream = storage.ShardStream(out, "all", fmt, seed=1)
-            batches[schema, fmt] = list(storage.StreamLoader(stream, batch_size=8))
-    reference = batches[1, "zarr"]
-    assert reference
-    for batch in batches.values():
-        assert len(batch) == len(reference)
-        assert all(x[k].equal(y[k]) for x, y in zip(batch, reference) for k in x)
+            samples[schema, fmt] = _samples(out, fmt)
+    assert samples[1, "zarr"] and all(s == samples[1, "zarr"] for s in samples.values())
     sizes = {s: storage.Manifest.load(tmp_path / f"v{s}").totals["bytes"]["zarr"] for s in (1, 2)}
     assert sizes[2] < sizes[1]
