@@ -48,7 +48,7 @@ class GenerateConfig:
     max_episode_steps: int = 128  # plans longer than this are dropped
     max_wait_fraction: float | None = None  # cap on the share of wait actions per instance
     format: tuple[str, ...] = FORMATS
-    schema: int = 1  # storage schema of the shards: 1 (tokens) or 2 (plans, ~1 B per agent row)
+    schema: int = 1  # storage schema of the shards: 1 (tokens) or 2 (plans, ~3 B per agent row)
     shard_size: int = 512  # samples per shard (with `samples`)
     shard_instances: int = 16  # kept instances per shard (with `instances`)
     seed: int = 0

@@ -12,9 +12,9 @@ one sample. A shard stores its agent rows back to back, sample after sample:
 
 plus an instance table (one row per solved instance, see INSTANCE_FIELDS).
 
-Schema v2 ("plans") stores what the tokens are made from instead of obs and adj, ~1 byte
+Schema v2 ("plans") stores what the tokens are made from instead of obs and adj, ~3 bytes
 per agent row instead of ~76 (docs/storage.md); readers regenerate the tokens exactly with the
-tokenizer of the version in the shard's attributes (storage.plans). Besides v1's `action`
+installed tokenizer, which must be the version in the shard's attributes (storage.plans). Besides v1's `action`
 (the label, which may differ from the executed move in relabelled data) and sample arrays:
 
     map_shape       int16 [I, 2]     height, width of instance i's map
