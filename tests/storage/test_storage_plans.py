@@ -10,6 +10,7 @@ import expert
 import mapf
 import storage
 import tokenizer
+import storage.plans
 from storage.plans import moves_from_paths
 from storage_testlib import (CONFIG, SHARD, batches_after_resume, edit_manifest, entry_of,
                              first_batches, instance_row, plant_zarr)
@@ -18,7 +19,8 @@ ATTRS = {"tokenizer_version": tokenizer.TOKENIZER_VERSION}
 
 
 def _solved_plans(count: int, seed: int) -> list[dict]:
-    """Expert plans on generated maps of each type, with about a third of the steps kept."""
+    """Expert plans on generated maps of each type; a third of the steps kept (tokenized step
+    by step on read), or, for every fourth plan, all (tokenized as one trajectory)."""
     rng = np.random.default_rng(seed)
     plans = []
     while len(plans) < count:
@@ -32,6 +34,8 @@ def _solved_plans(count: int, seed: int) -> list[dict]:
         paths = np.asarray(solution.paths)
         steps = len(paths) - 1
         keep = np.sort(rng.choice(steps, size=max(1, steps // 3), replace=False))
+        if k % 4 == 3:
+            keep = np.arange(steps)
         plans.append(dict(grid=grid, starts=starts, goals=goals, paths=paths, keep=keep,
                           moves=moves_from_paths(paths), instance=instance_row(rng, agents)))
     return plans
@@ -274,3 +278,13 @@ def test_a_dataset_mixes_no_schema_versions(plans, tmp_path):
         manifest.add_shard(writer.close())
     with pytest.raises(storage.ManifestError, match="holds schema v1 shards, asked v2"):
         storage.Manifest.create(tmp_path, CONFIG, val_fraction=0.0, schema_version=2)
+
+
+def test_moves_from_paths_replays_into_the_paths_and_refuses_jumps(plans):
+    p = plans[0]
+    plan = storage.plans.Plan(p["grid"].obstacles, p["starts"], p["goals"], p["moves"])
+    assert np.array_equal(plan.positions(), p["paths"])
+    jumped = p["paths"].copy()
+    jumped[2, 1] += 2
+    with pytest.raises(storage.StorageError, match="agent 1 jumps from step 1 to 2"):
+        moves_from_paths(jumped)
