@@ -1,10 +1,12 @@
-"""One shard task: (map type, shard id) -> maps -> instances -> expert -> tokens -> one shard.
+"""One shard task: (map type, shard id) -> maps -> instances -> expert -> plans -> one shard.
 
 Plain Python (the driver wraps it in a Ray task), so it runs and is tested without Ray.
 Instances are drawn one after another from the shard's seed sequence (attempt 0, 1, 2, ...);
-each is solved by the expert with one distance table shared with the tokenizer, filtered, and
-written, until the shard holds its target of samples or kept instances. The last instance of a
-samples shard is subsampled to land exactly on the target.
+each is solved by the expert, its moves filtered (wait cap), and its plan written with
+ShardWriter.add_plan, which tokenizes the kept steps where the shard stores tokens (schema 1,
+or webdataset records) and nothing for schema 2 in zarr alone; this goes on until the shard
+holds its target of samples or kept instances. The last instance of a samples shard is
+subsampled to land exactly on the target.
 """
 
 from __future__ import annotations
@@ -20,13 +22,13 @@ import numpy as np
 import expert
 import mapf
 import storage
-import tokenizer
 from pipeline.config import GenerateConfig
 from pipeline.faults import Fault, InjectedFault
 from pipeline.filters import balanced_timesteps, subsample_timesteps
 from pipeline.plan import ShardSpec
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.stats import ShardStats
+from storage.plans import moves_from_paths
 from storage.writer import TMP_MARK, shard_paths
 
 # Exceptions worth a retry: the file system or memory may do better next time. Anything else
@@ -65,7 +67,8 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
     spec, config = job.spec, job.config
     stats = ShardStats()
     discard_leftovers(job.dataset_dir, spec.name)
-    writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs)
+    writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs,
+                                 schema_version=config.schema)
     make = make_instance if job.relabel is None else job.relabel.instance_maker()
     try:
         collected = 0  # samples or kept instances, as spec.unit says
@@ -180,7 +183,10 @@ def make_instance(
     sample_budget: int | None,
     stats: ShardStats,
 ) -> int:
-    """Draw, solve, tokenize, filter and write one instance; return the samples written (0 = dropped)."""
+    """Draw, solve, filter and write one instance; return the samples written (0 = dropped).
+
+    The stats' tokenizer_seconds cover the moves and the wait filter; tokenizing (when the
+    shard stores tokens) happens in add_plan, counted in write_seconds."""
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
     if drawn is None:
         return 0
@@ -192,15 +198,14 @@ def make_instance(
         return 0
 
     t3 = time.perf_counter()
-    context = tokenizer.Context(drawn.grid, drawn.goals, distances=drawn.distances)
-    obs, adj, actions = context.tokenize_trajectory(solution.paths)
+    actions = moves_from_paths(solution.paths)  # expert data: label = executed move
     keep = kept_timesteps(actions, config, sample_budget, seeds, stats)
     t4 = time.perf_counter()
     stats.tokenizer_seconds += t4 - t3
     if len(keep) == 0:
         return 0
 
-    _write(writer, obs, actions, adj, drawn.row(solution), keep)
+    writer.add_plan(drawn.grid.obstacles, drawn.starts, drawn.goals, actions, actions, keep, drawn.row(solution))
     stats.write_seconds += time.perf_counter() - t4
     stats.optimal += int(solution.optimal)
     count_kept(drawn, actions[keep], stats)
@@ -229,23 +234,6 @@ def count_kept(drawn: DrawnInstance, kept_actions: np.ndarray, stats: ShardStats
     stats.agent_rows += kept_actions.size
     stats.wait_rows += int((kept_actions == 0).sum())
     stats.agents += drawn.agents
-
-
-def _write(
-    writer: storage.ShardWriter,
-    obs: np.ndarray,
-    actions: np.ndarray,
-    adj: np.ndarray,
-    instance: dict[str, Any],
-    keep: np.ndarray,
-) -> None:
-    """All kept timesteps of one instance, with their original step numbers."""
-    if len(keep) == len(actions):
-        writer.add_trajectory(obs, actions, adj, instance)
-        return
-    index = writer.add_instance(instance)
-    for t in keep.tolist():
-        writer.add_sample(obs[t], actions[t], adj[t], index, t)
 
 
 def discard_leftovers(dataset_dir: str | Path, shard: str) -> None:

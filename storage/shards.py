@@ -2,7 +2,9 @@
 
 Opening a shard checks what is cheap to check (it exists, its size is the manifest's, its
 schema version is known, its counts are the manifest's); decoding errors surface when a
-block is read. Every error is a ShardError naming the shard and its file.
+block is read. Every error is a ShardError naming the shard and its file. A schema v2 zarr
+shard regenerates its tokens on read (storage.plans) and is refused when the installed
+tokenizer is not the version it was written with.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import json
 import tarfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import zarr
@@ -19,6 +22,9 @@ import zarr
 from storage import schema
 from storage.schema import StorageError
 from storage.writer import path_bytes
+
+if TYPE_CHECKING:
+    from storage.plans import PlanTable
 
 RECORD_MEMBERS = ("obs.npy", "action.npy", "adj.npy", "meta.json")
 
@@ -41,7 +47,8 @@ class Block:
 
 
 class ZarrShard:
-    """A zarr shard opened read-only; sample arrays and the instance table are in memory."""
+    """A zarr shard opened read-only; sample arrays, the instance table and (v2) the plans
+    are in memory."""
 
     def __init__(self, dataset_dir: Path, entry: dict):
         self.name = entry["name"]
@@ -59,12 +66,17 @@ class ZarrShard:
         except Exception as error:  # zarr raises many types for a damaged group
             raise ShardError(f"{self.where}: unreadable zarr group ({error})") from None
         schema.check_schema_version(self.attrs.get("schema_version"), self.where)
+        self.schema_version = self.attrs["schema_version"]
+        if entry.get("schema_version") != self.schema_version:
+            raise ShardError(f"{self.where}: schema version {self.schema_version}, the manifest "
+                             f"says {entry.get('schema_version')}")
+        specs = schema.STORED_ARRAYS[self.schema_version]
         try:
-            self.arrays = {name: self.group[name] for name in schema.ARRAYS}
+            self.arrays = {name: self.group[name] for name in specs}
         except KeyError as error:
             raise ShardError(f"{self.where}: array {error} missing") from None
         for name, array in self.arrays.items():
-            spec = schema.ARRAYS[name]
+            spec = specs[name]
             if array.dtype != spec.dtype or array.shape[1:] != spec.row_shape:
                 raise ShardError(f"{self.where}: {name} is {array.dtype}{list(array.shape)}, "
                                  f"schema says {spec.dtype}[n{''.join(f', {d}' for d in spec.row_shape)}]")
@@ -72,7 +84,7 @@ class ZarrShard:
         self.sample_instance = self._read_whole("sample_instance")
         self.sample_t = self._read_whole("sample_t")
         self.num_samples = len(self.sample_t)
-        self.num_agent_rows = int(self.arrays["obs"].shape[0])
+        self.num_agent_rows = int(self.arrays["action"].shape[0])
         counts = self.attrs.get("counts", {})
         expected = {"samples": entry["samples"], "agent_rows": entry["agent_rows"]}
         actual = {"samples": self.num_samples, "agent_rows": self.num_agent_rows}
@@ -81,6 +93,31 @@ class ZarrShard:
         if len(self.sample_ptr) != self.num_samples + 1 or self.sample_ptr[-1] != self.num_agent_rows:
             raise ShardError(f"{self.where}: sample_ptr does not cover the {self.num_agent_rows} rows")
         self.instances = schema.instance_rows(self.attrs.get(schema.INSTANCES_KEY), self.where)
+        self._plans = None
+        self.action: np.ndarray | None = None  # v2: every label, loaded with the plans
+        if self.schema_version == schema.PLANS_VERSION:
+            from storage import plans  # imports the tokenizer: only for v2 shards
+
+            try:
+                plans.check_tokenizer_version(self.attrs.get("tokenizer_version"), self.where)
+            except StorageError as error:
+                raise ShardError(str(error)) from None
+
+    @property
+    def plans(self) -> PlanTable | None:
+        """v2: the shard's storage.plans.PlanTable, decoded on first use (a stream opens
+        every shard to count it, while each consumer reads only some); None for v1."""
+        if self._plans is None and self.schema_version == schema.PLANS_VERSION:
+            from storage import plans
+
+            self.action = self._read_whole("action")  # 1 byte a row: a block read decodes nothing
+            try:
+                self._plans = plans.PlanTable({name: self._read_whole(name)
+                                               for name in schema.PLAN_ARRAYS},
+                                              self.instances, self.where)
+            except StorageError as error:  # ShardErrors too: re-raised alike
+                raise ShardError(str(error)) from None
+        return self._plans
 
     def _read_whole(self, name: str) -> np.ndarray:
         try:
@@ -90,11 +127,18 @@ class ZarrShard:
 
     def read(self, s0: int, s1: int) -> Block:
         r0, r1 = int(self.sample_ptr[s0]), int(self.sample_ptr[s1])
+        ptr = self.sample_ptr[s0:s1 + 1] - r0
+        if self.plans is not None:
+            try:
+                obs, adj = self._plans.tokens(self.sample_instance[s0:s1], self.sample_t[s0:s1])
+            except StorageError as error:
+                raise ShardError(str(error)) from None
+            return Block(obs, self.action[r0:r1], adj, ptr)
         try:
             obs, action, adj = (self.arrays[name][r0:r1] for name in schema.ROW_ARRAYS)
         except Exception as error:
             raise ShardError(f"{self.where}: cannot decode rows {r0}:{r1} ({error})") from None
-        return Block(obs, action, adj, self.sample_ptr[s0:s1 + 1] - r0)
+        return Block(obs, action, adj, ptr)
 
 
 def _load_npy(data: bytes, where: str) -> np.ndarray:

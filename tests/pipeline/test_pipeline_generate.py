@@ -154,3 +154,35 @@ def test_a_rerun_makes_a_damaged_finished_shard_again(small_dataset, tmp_path, l
     assert f"finished shard {shard} fails its checks (shard '{shard}' (webdataset): tar file SHA-256" in err and "(1 to make)" in err
     assert shard_contents(copy) == shard_contents(small_dataset)
     assert run_main(["verify", str(copy)]) == 0
+
+
+def _samples(dataset: Path, fmt: str) -> list[bytes]:
+    """Every sample's rows (tokens, local adjacency, labels), sorted: shards finish, and so
+    enter the manifest, in any order."""
+    samples = []
+    for batch in storage.StreamLoader(storage.ShardStream(dataset, "all", fmt, seed=1), batch_size=8):
+        ptr = batch["sample_ptr"].tolist()
+        obs, adj, action = (batch[k].numpy() for k in ("obs", "adj", "action"))
+        samples += [obs[a:b].tobytes() + (adj[a:b] - a * (adj[a:b] >= 0)).tobytes() + action[a:b].tobytes()
+                    for a, b in zip(ptr, ptr[1:])]
+    return sorted(samples)
+
+
+def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
+    """The same command with --schema 1 and --schema 2: plans stored, the same samples read."""
+    args = ["--maps", "mazes,random", "--mix", "0.5,0.5", "--instances", "4", "--shard-instances", "2",
+            "--max-wait-fraction", "0.2", *COMMON]
+    samples = {}
+    for schema in (1, 2):
+        out = tmp_path / f"v{schema}"
+        with redirect_stdout(io.StringIO()):
+            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(out)]) == 0
+            assert run_main(["verify", str(out)]) == 0
+        manifest = storage.Manifest.load(out)
+        assert manifest.schema_version == manifest.config["schema_version"] == schema
+        assert {entry["schema_version"] for entry in manifest.shards} == {schema}
+        for fmt in storage.FORMATS:
+            samples[schema, fmt] = _samples(out, fmt)
+    assert samples[1, "zarr"] and all(s == samples[1, "zarr"] for s in samples.values())
+    sizes = {s: storage.Manifest.load(tmp_path / f"v{s}").totals["bytes"]["zarr"] for s in (1, 2)}
+    assert sizes[2] < sizes[1]

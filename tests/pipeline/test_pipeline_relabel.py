@@ -140,6 +140,7 @@ def by_shard(path: Path) -> dict[str, list[dict]]:
     (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every must be at least 1"),
     (["--checkpoint", "CKPT", "--out", "OUT", "--stuck", "6"], "--stuck must be in 0..5"),
     (["--checkpoint", "CKPT"], "needs --out DIR"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--schema", "2"], "writes schema 1"),
 ])
 def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments, message):
     not_a_checkpoint = tmp_path / "text.ckpt"
