@@ -57,9 +57,10 @@ class ValidationLoader(StreamLoader):
         return super().__iter__()
 
 
-def dataset_id(path: str | Path) -> str:
-    """The dataset's manifest id (the hash of its generation config)."""
-    return Manifest.load(path).config_hash
+def dataset_identity(path: str | Path) -> tuple[str, int]:
+    """The dataset's manifest id (the hash of its generation config) and shard schema version."""
+    manifest = Manifest.load(path)
+    return manifest.config_hash, manifest.schema_version
 
 
 class ShardDataModule(L.LightningDataModule):

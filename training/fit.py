@@ -13,7 +13,7 @@ from lightning.pytorch.loggers import TensorBoardLogger
 
 from storage import StorageError
 from training.callbacks import ClosedLoopSuccess, LastCheckpoint, Throughput
-from training.data import ShardDataModule, dataset_id
+from training.data import ShardDataModule, dataset_identity
 from training.module import LCMAPFModule
 from training.runs import AtomicCheckpointIO, RunTarget, resolve_run
 from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint, check_compatible, read_checkpoint, run_metadata
@@ -41,14 +41,14 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
     checkpoint are found, and that checkpoint is compatible."""
     data_path = Path(config["data"]["path"])
     try:
-        manifest_id = dataset_id(data_path)
+        manifest_id, schema_version = dataset_identity(data_path)
     except (StorageError, OSError) as error:
         raise FitError(f"dataset {data_path}: {error}") from None
     try:
         target = resolve_run(config["run_dir"], config["name"], resume)
     except FileNotFoundError as error:
         raise FitError(str(error)) from None
-    metadata = run_metadata(config, manifest_id)
+    metadata = run_metadata(config, manifest_id, schema_version)
     if target.resume_from is not None:
         _check_checkpoint(target.resume_from, metadata, RESUME_MUST_MATCH, "checkpoint")
     elif config["init_from"] is not None:

@@ -31,20 +31,13 @@ def tokenizer_version() -> int | None:
     return int(TOKENIZER_VERSION)
 
 
-def schema_version() -> int | None:
-    """The shard schema version (None while the storage package does not define it)."""
-    try:
-        from storage import SCHEMA_VERSION
-    except ImportError:
-        return None
-    return int(SCHEMA_VERSION)
-
-
-def run_metadata(config: dict[str, Any], dataset_id: str | None) -> dict[str, Any]:
+def run_metadata(config: dict[str, Any], dataset_id: str | None, schema_version: int | None = None) -> dict[str, Any]:
+    """What a checkpoint records of its run: versions, the dataset (its manifest id and shard
+    schema version; None for weights saved without a dataset) and the full config."""
     return {
         "package_version": package_version(),
         "tokenizer_version": tokenizer_version(),
-        "schema_version": schema_version(),
+        "schema_version": schema_version,
         "dataset_manifest_id": dataset_id,
         "config": config,
     }

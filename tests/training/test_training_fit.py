@@ -15,6 +15,7 @@ import pytest
 import torch
 import yaml
 
+import storage
 from training.cli import main
 from training.policy import Policy
 from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint
@@ -186,6 +187,7 @@ def test_init_from_starts_a_new_run_from_the_checkpoints_weights(finished_run, d
     tuned, fresh = final_state(tmp_path / "tuned"), final_state(tmp_path / "fresh")
     assert tuned["global_step"] == 1  # a new run: its own step count, optimizer and schedule
     assert tuned[CHECKPOINT_KEY]["config"]["init_from"] == str(source)
+    assert tuned[CHECKPOINT_KEY]["schema_version"] == storage.Manifest.load(dataset).schema_version == 1
     for name, weights in original.items():
         assert torch.allclose(tuned["state_dict"][name], weights, atol=1e-6), name
     assert any(not torch.allclose(fresh["state_dict"][n], w, atol=1e-3) for n, w in original.items())
