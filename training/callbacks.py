@@ -127,12 +127,15 @@ class ClosedLoopSuccess(_OnOptimizerStep):
     instances, through the evaluation package's `success_rate(policy, instances)`.
 
     `make_instances()` is called once, on first use; `success_rate` may return a number or a
-    dict of numbers, each logged under `closed_loop/`. Does nothing without the evaluation code.
+    dict of numbers, each logged under `closed_loop/` (`success_rate`, or `success_rate_sampled`
+    with `sample`: agents draw their actions instead of taking the likeliest). Does nothing
+    without the evaluation code.
     """
 
-    def __init__(self, every_n_steps: int, make_instances: Callable[[], list[Any]]) -> None:
+    def __init__(self, every_n_steps: int, make_instances: Callable[[], list[Any]], sample: bool = False) -> None:
         self.every_n_steps = every_n_steps
         self.make_instances = make_instances
+        self.sample = sample
         self.success_rate = find_success_rate()
         self._instances: list[Any] | None = None
 
@@ -147,8 +150,9 @@ class ClosedLoopSuccess(_OnOptimizerStep):
         was_training = pl_module.training
         pl_module.eval()
         with torch.no_grad():
-            result = self.success_rate(Policy(pl_module.model, device=pl_module.device), self._instances)
+            policy = Policy(pl_module.model, device=pl_module.device)
+            result = self.success_rate(policy, self._instances, **({"sample": True} if self.sample else {}))
         pl_module.train(was_training)
-        values = result if isinstance(result, dict) else {"success_rate": result}
+        values = result if isinstance(result, dict) else {"success_rate_sampled" if self.sample else "success_rate": result}
         if trainer.logger is not None:
             trainer.logger.log_metrics({f"closed_loop/{k}": float(v) for k, v in values.items()}, step=step)

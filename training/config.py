@@ -115,6 +115,7 @@ DEFAULTS: dict[str, Any] = {
         "map_type": "random",
         "agents": 16,
         "seed": 12345,
+        "sample": False,  # agents sample their actions (else argmax: deadlocks repeat for ever)
     },
 }
 

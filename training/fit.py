@@ -90,7 +90,8 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
     ]
     closed_loop = config["closed_loop"]
     if closed_loop["every_n_steps"]:
-        callbacks.append(ClosedLoopSuccess(closed_loop["every_n_steps"], lambda: closed_loop_instances(closed_loop)))
+        callbacks.append(ClosedLoopSuccess(closed_loop["every_n_steps"], lambda: closed_loop_instances(closed_loop),
+                                           sample=closed_loop["sample"]))
     if validation["every_n_steps"]:
         # Lightning counts validation intervals in micro-batches.
         schedule = {"val_check_interval": validation["every_n_steps"] * accumulate, "check_val_every_n_epoch": None,

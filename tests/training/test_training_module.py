@@ -99,7 +99,8 @@ def test_bf16_mixed_trains_on_cpu_and_logs_step_metrics(tmp_path):
     assert all(p.dtype == torch.float32 for p in module.parameters())  # mixed: master weights stay fp32
 
 
-def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, monkeypatch):
+@pytest.mark.parametrize("sample, tag", [(False, "closed_loop/success_rate"), (True, "closed_loop/success_rate_sampled")])
+def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, monkeypatch, sample, tag):
     from lightning.pytorch.loggers import Logger
 
     import training.callbacks
@@ -118,13 +119,13 @@ def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, 
 
     calls = []
 
-    def success_rate(policy, instances):
-        calls.append((type(policy), len(instances)))
+    def success_rate(policy, instances, **options):
+        calls.append((type(policy), len(instances), options))
         return 0.25
 
     monkeypatch.setattr(training.callbacks, "find_success_rate", lambda: success_rate)
     settings = {"instances": 2, "map_type": "random", "agents": 4, "seed": 5}
-    hook = training.callbacks.ClosedLoopSuccess(2, lambda: closed_loop_instances(settings))
+    hook = training.callbacks.ClosedLoopSuccess(2, lambda: closed_loop_instances(settings), sample=sample)
     rng = np.random.default_rng(2)
     config = quick_config(max_steps=5)
     recorder = Recorder()
@@ -132,9 +133,9 @@ def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, 
                     enable_progress_bar=False, enable_model_summary=False, accumulate_grad_batches=2,
                     log_every_n_steps=100, default_root_dir=tmp_path)
     fit.fit(LCMAPFModule(config), DataLoader([rule_batch(rng, [3, 4]) for _ in range(4)], batch_size=None))
-    assert calls == [(Policy, 2), (Policy, 2)]  # after optimizer steps 2 and 4
-    assert [(step, m) for step, m in recorder.logged if "closed_loop/success_rate" in m] == \
-        [(2, {"closed_loop/success_rate": 0.25}), (4, {"closed_loop/success_rate": 0.25})]
+    options = {"sample": True} if sample else {}
+    assert calls == [(Policy, 2, options), (Policy, 2, options)]  # after optimizer steps 2 and 4
+    assert [(step, m) for step, m in recorder.logged if tag in m] == [(2, {tag: 0.25}), (4, {tag: 0.25})]
     grid, starts, goals = closed_loop_instances(settings)[0]
     assert starts.shape == goals.shape == (4, 2)
 
