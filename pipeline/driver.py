@@ -228,6 +228,8 @@ def time_split(by_type: dict[str, ShardStats], report: RunReport) -> str:
                      - s.tokenizer_seconds - s.policy_seconds - s.write_seconds, 0.0),
         "ray overhead": report.ray_overhead_seconds,
     }  # fmt: skip
+    if not parts["policy"]:
+        del parts["policy"]  # only `pipeline relabel` has a policy
     whole = sum(parts.values()) or 1.0
     shares = ", ".join(f"{k} {100 * v / whole:.1f}%" for k, v in parts.items())
     rate = s.agent_rows / whole

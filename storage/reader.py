@@ -145,6 +145,9 @@ def _world() -> tuple[int, int]:
 class ShardStream(IterableDataset):
     """Samples {"obs", "action", "adj", "cursor"} of one split, shuffled and resumable.
 
+    path: a dataset folder, or a list of them read as one (their shards in the order given,
+    e.g. expert data plus rounds of `pipeline relabel`: DAgger's aggregated dataset); each keeps
+    its own split.
     split: "train", "val" (stable, by shard name: see Manifest) or "all".
     format: "zarr" or "webdataset"; both give the same sequence.
     epochs: epochs per iteration (None: endless, the usual choice for step-based training).
@@ -153,13 +156,16 @@ class ShardStream(IterableDataset):
     .broken) instead of raising ShardError.
     """
 
-    def __init__(self, path: str | os.PathLike, split: str = "train", format: str = "zarr",
+    def __init__(self, path: str | os.PathLike | list[str | os.PathLike], split: str = "train", format: str = "zarr",
                  shuffle_buffer: int = 4096, seed: int = 0, *, shuffle: bool = True,
                  epochs: int | None = 1, block_samples: int | None = None,
                  rank: int | None = None, world_size: int | None = None,
                  skip_broken: bool = False):
         super().__init__()
-        self.dir = Path(path)
+        self.roots = [Path(p) for p in (path if isinstance(path, (list, tuple)) else [path])]
+        if not self.roots:
+            raise StorageError("a stream needs at least one dataset folder")
+        self.name = " + ".join(map(str, self.roots))  # names the stream in messages
         self.format = format
         self.split = split
         self.seed = int(seed)
@@ -177,19 +183,25 @@ class ShardStream(IterableDataset):
             raise StorageError(f"block_samples must be positive, got {block_samples}")
         if epochs is not None and epochs < 1:
             raise StorageError(f"epochs must be positive or None, got {epochs}")
-        manifest = Manifest.load(self.dir)
+        manifests = [Manifest.load(root) for root in self.roots]
+        if len({m.schema_version for m in manifests}) > 1:
+            raise StorageError(f"{self.name}: the datasets have different schema versions "
+                               f"({', '.join(str(m.schema_version) for m in manifests)})")
         self.broken: list[tuple[str, str]] = []
         self.shards: list[dict] = []
-        for entry in manifest.shards_of(split):
-            try:
-                shard = open_shard(self.dir, entry, format)
-            except ShardError as error:
-                self._broken(entry["name"], error)
-                continue
-            if shard.num_samples:
-                self.shards.append(entry)
+        self._shard_roots: list[Path] = []  # the dataset folder of each shard
+        for root, manifest in zip(self.roots, manifests):
+            for entry in manifest.shards_of(split):
+                try:
+                    shard = open_shard(root, entry, format)
+                except ShardError as error:
+                    self._broken(entry["name"], error)
+                    continue
+                if shard.num_samples:
+                    self.shards.append(entry)
+                    self._shard_roots.append(root)
         if not self.shards:
-            raise StorageError(f"{self.dir}: no readable samples in split {split!r} "
+            raise StorageError(f"{self.name}: no readable samples in split {split!r} "
                                f"(format {format}, {len(self.broken)} broken shards)")
         self.num_samples = sum(entry["samples"] for entry in self.shards)
         self._cursors: dict[int, tuple[int, int]] = {}  # worker -> (epoch, samples consumed)
@@ -257,7 +269,7 @@ class ShardStream(IterableDataset):
         consumer, consumers = rank * workers + worker, world_size * workers
         if self.epochs is None and len(self.blocks(consumers)) < consumers:
             raise StorageError(
-                f"{self.dir}: {len(self.blocks(consumers))} blocks for {consumers} consumers "
+                f"{self.name}: {len(self.blocks(consumers))} blocks for {consumers} consumers "
                 "(ranks x workers): an endless stream would leave some with nothing to read; "
                 "use a smaller block_samples or fewer workers")
         epoch, done = self._cursors.get(worker, (0, 0))
@@ -302,7 +314,7 @@ class ShardStream(IterableDataset):
         for shard, s0, s1 in window:
             try:
                 if shard not in readers:
-                    readers[shard] = open_shard(self.dir, self.shards[shard], self.format)
+                    readers[shard] = open_shard(self._shard_roots[shard], self.shards[shard], self.format)
                 blocks.append(readers[shard].read(s0, s1))
             except ShardError as error:
                 self._broken(self.shards[shard]["name"], error)
@@ -313,7 +325,7 @@ class ShardStream(IterableDataset):
     def _check_layout(self, world_size: int, workers: int) -> None:
         if self._layout is not None and self._layout != (world_size, workers):
             raise StorageError(
-                f"{self.dir}: stream state was saved with world_size x workers = "
+                f"{self.name}: stream state was saved with world_size x workers = "
                 f"{self._layout[0]} x {self._layout[1]}, now {world_size} x {workers}; resume "
                 "with the same layout")
         self._layout = (world_size, workers)
@@ -342,7 +354,7 @@ class ShardStream(IterableDataset):
         mine = {"seed": self.seed, "split": self.split, "num_samples": self.num_samples}
         theirs = {key: state.get(key) for key in mine}
         if mine != theirs:
-            raise StorageError(f"{self.dir}: stream state is for {theirs}, this stream is {mine}")
+            raise StorageError(f"{self.name}: stream state is for {theirs}, this stream is {mine}")
         self._layout = tuple(state["layout"]) if state.get("layout") else None
         self._cursors = {int(w): (int(c[0]), int(c[1])) for w, c in state["cursors"].items()}
         self._first_role = int(state["first_role"])

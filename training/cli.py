@@ -12,7 +12,8 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
                          description="Train LC-MAPF with Lightning; TensorBoard logs and checkpoints go to "
                                      "RUN_DIR/<name>/version_<k>/.")
     fit.add_argument("--config", required=True, help="YAML training config, e.g. configs/train/quick.yaml")
-    fit.add_argument("--data", help="dataset folder (overrides data.path)")
+    fit.add_argument("--data", help="dataset folder, or several comma-separated read as one stream "
+                                    "(e.g. expert data and relabelled rounds; overrides data.path)")
     fit.add_argument("--run-dir", help="folder of the runs (overrides run_dir; default runs)")
     fit.add_argument("--max-steps", type=int, help="optimizer steps to train to (overrides trainer.max_steps)")
     fit.add_argument("--resume", metavar="auto|PATH",

@@ -191,11 +191,20 @@ def _validate(config: dict[str, Any]) -> None:
     if trainer["precision"] not in ("32", "32-true", "bf16-mixed", "bf16-true", "16-mixed", 32):
         raise ConfigError(f"trainer.precision {trainer['precision']!r} is not one of "
                           "32-true, bf16-mixed, bf16-true, 16-mixed")
+    data["path"] = _dataset_paths(data["path"])
     if data["format"] not in ("zarr", "webdataset"):
         raise ConfigError(f"data.format must be zarr or webdataset, got {data['format']!r}")
     for section in ("validation", "checkpoint", "closed_loop"):
         if config[section]["every_n_steps"] < 0:
             raise ConfigError(f"{section}.every_n_steps must be >= 0")
+
+
+def _dataset_paths(value: Any) -> str | list[str]:
+    """`data.path`: one folder, or several (a YAML list, or comma-separated) read as one stream."""
+    paths = [p.strip() for p in value.split(",")] if isinstance(value, str) else value
+    if not isinstance(paths, list) or not paths or not all(isinstance(p, str) and p for p in paths):
+        raise ConfigError(f"data.path must be a dataset folder or a list of them, got {value!r}")
+    return paths[0] if len(paths) == 1 else paths
 
 
 def build_config(user: dict[str, Any] | None = None, overrides: list[str] = ()) -> dict[str, Any]:

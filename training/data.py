@@ -57,14 +57,18 @@ class ValidationLoader(StreamLoader):
         return super().__iter__()
 
 
-def dataset_identity(path: str | Path) -> tuple[str, int]:
-    """The dataset's manifest id (the hash of its generation config) and shard schema version."""
-    manifest = Manifest.load(path)
-    return manifest.config_hash, manifest.schema_version
+def dataset_identity(path: str | Path | list[str]) -> tuple[str, int]:
+    """The dataset's manifest id (the hash of its generation config; several folders: their
+    ids joined by '+') and shard schema version (which several folders must share)."""
+    manifests = [Manifest.load(p) for p in (path if isinstance(path, list) else [path])]
+    versions = {m.schema_version for m in manifests}
+    if len(versions) > 1:
+        raise StorageError(f"the datasets have different schema versions {sorted(versions)}")
+    return "+".join(m.config_hash for m in manifests), versions.pop()
 
 
 class ShardDataModule(L.LightningDataModule):
-    """Batches of `data.batch_size` samples from the dataset folder `data.path`."""
+    """Batches of `data.batch_size` samples from the dataset folder(s) `data.path`."""
 
     def __init__(self, data: dict[str, Any], seed: int) -> None:
         super().__init__()

@@ -39,11 +39,11 @@ class FitPlan:
 def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
     """Every check that needs no training: the dataset opens, the run folder and the resume
     checkpoint are found, and that checkpoint is compatible."""
-    data_path = Path(config["data"]["path"])
+    data_path = config["data"]["path"]
     try:
         manifest_id, schema_version = dataset_identity(data_path)
     except (StorageError, OSError) as error:
-        raise FitError(f"dataset {data_path}: {error}") from None
+        raise FitError(f"dataset {' + '.join(data_path) if isinstance(data_path, list) else data_path}: {error}") from None
     try:
         target = resolve_run(config["run_dir"], config["name"], resume)
     except FileNotFoundError as error:

@@ -163,3 +163,24 @@ def test_an_endless_stream_with_more_consumers_than_blocks_is_refused(tmp_path):
         next(iter(stream))
     small_blocks = storage.ShardStream(tmp_path, "train", epochs=None, rank=3, world_size=4)
     assert next(iter(small_blocks))["obs"].shape[1] == 256  # the default adapts to small data
+
+
+def test_several_folders_read_as_one_stream_each_sample_once_per_epoch(many_shards, tmp_path):
+    other = tmp_path / "other"
+    make_dataset(other, shards=3, seed=12, val_fraction=0.0, instances=2)  # the same shard names
+    expected = sorted(_all_samples(many_shards) + _all_samples(other))
+    seen = []
+    for rank in range(2):
+        stream = storage.ShardStream([many_shards, other], "train", shuffle_buffer=8, seed=0,
+                                     block_samples=3, rank=rank, world_size=2)
+        seen += [s for batch in storage.StreamLoader(stream, batch_size=4, num_workers=2)
+                 for s in _batch_samples(batch)]
+    assert sorted(seen) == expected
+    stream = storage.ShardStream([many_shards, other], "train", shuffle_buffer=8, seed=0)
+    assert stream.num_samples == len(expected)
+    resumed = batches_after_resume(
+        lambda: storage.StreamLoader(storage.ShardStream([many_shards, other], "train", shuffle_buffer=8,
+                                                         seed=0, epochs=None), batch_size=4), 3, 4, _batch_samples)
+    straight = first_batches(storage.StreamLoader(storage.ShardStream(
+        [many_shards, other], "train", shuffle_buffer=8, seed=0, epochs=None), batch_size=4), 7, _batch_samples)
+    assert resumed == straight[3:]

@@ -49,7 +49,7 @@ def write_config(path: Path, **sections) -> Path:
     return path
 
 
-def fit(config: Path, dataset: Path, run_dir: Path, *extra: str) -> int:
+def fit(config: Path, dataset: Path | str, run_dir: Path, *extra: str) -> int:
     return main(["fit", "--config", str(config), "--data", str(dataset), "--run-dir", str(run_dir), *extra])
 
 
@@ -191,6 +191,16 @@ def test_init_from_starts_a_new_run_from_the_checkpoints_weights(finished_run, d
     for name, weights in original.items():
         assert torch.allclose(tuned["state_dict"][name], weights, atol=1e-6), name
     assert any(not torch.allclose(fresh["state_dict"][n], w, atol=1e-3) for n, w in original.items())
+
+
+def test_several_dataset_folders_train_as_one_stream(dataset, tmp_path):
+    other = tmp_path / "other"
+    write_dataset(other, seed=1)
+    config = write_config(tmp_path / "tiny.yaml")
+    assert fit(config, f"{dataset},{other}", tmp_path / "runs", "--max-steps", "2") == 0
+    saved = final_state(tmp_path / "runs")[CHECKPOINT_KEY]
+    assert saved["config"]["data"]["path"] == [str(dataset), str(other)]
+    assert saved["dataset_manifest_id"] == "+".join(storage.Manifest.load(d).config_hash for d in (dataset, other))
 
 
 def test_init_from_another_model_is_refused_before_any_work(finished_run, dataset, tmp_path, capsys):
