@@ -13,8 +13,8 @@ where it got to. One episode, for every instance a shard task draws:
        move history, the labels are the expert's moves; those steps are played
     -> the policy plays on ... until every agent is on its goal or the episode ends.
 
-Each relabel point is one row of the shard's instance table (its cost is the expert's plan from
-there). Instances, seeds, the wait cap, shards, the manifest and resuming are those of
+An episode is one plan of the shard (schema 1 stores its tokens, schema 2 the plan itself).
+Instances, seeds, the wait cap, shards, the manifest and resuming are those of
 `pipeline generate`; the checkpoint's SHA-256 and these settings are part of the dataset config.
 """
 
@@ -31,7 +31,6 @@ import numpy as np
 
 import mapf
 import storage
-import tokenizer
 from pipeline.config import ConfigError, GenerateConfig
 from pipeline.filters import WAIT
 from pipeline.seeds import InstanceSeeds
@@ -110,17 +109,6 @@ def _policy(checkpoint: str, sample: bool) -> Any:
     return ModelPolicy(load_checkpoint(checkpoint), sample=sample)
 
 
-@dataclass
-class _Labelled:
-    """The relabelled samples of one episode, in the order they were made."""
-
-    point: list[int]  # relabel point of each sample
-    t: list[int]  # episode step
-    obs: list[np.ndarray]
-    adj: list[np.ndarray]
-    action: list[np.ndarray]
-
-
 def relabel_instance(
     writer: storage.ShardWriter,
     map_type: str,
@@ -132,7 +120,13 @@ def relabel_instance(
     *,
     settings: RelabelSettings,
 ) -> int:
-    """Play one instance with the policy, relabel it, filter and write; return the samples written."""
+    """Play one instance with the policy, relabel it, filter and write; return the samples written.
+
+    The episode is written as one plan (`ShardWriter.add_plan`): its executed moves, the
+    policy's and the expert's, and the relabelled steps as the kept ones (their label is the
+    expert's move, which is the move played). Its instance row sums the costs of the expert's
+    plans from the kept relabel points (and their lower bounds, so SoC / LB stays a ratio).
+    """
     from training.evaluation.suites import Instance
 
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
@@ -143,10 +137,10 @@ def relabel_instance(
     player.reset(Instance(suite="relabel", scenario=str(seeds.seed), map_name=drawn.map_hash[:16],
                           agents=drawn.agents, grid=drawn.grid, starts=drawn.starts, goals=drawn.goals,
                           max_episode_steps=config.max_episode_steps), seeds.expert_seed)
-    context = tokenizer.Context(drawn.grid, drawn.goals, distances=drawn.distances)
     sim = mapf.Simulator(drawn.grid, drawn.starts, drawn.goals, max_episode_steps=config.max_episode_steps)
     positions, history = drawn.starts.copy(), empty_history(drawn.agents)
-    labelled = _Labelled([], [], [], [], [])
+    played: list[np.ndarray] = []  # the executed moves of every step
+    labelled: list[tuple[int, int]] = []  # (step, relabel point) of every relabelled step
     rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
 
     def play(actions: np.ndarray) -> np.ndarray:
@@ -154,6 +148,7 @@ def relabel_instance(
         after = np.asarray(sim.step(actions), dtype=np.int64)
         moves = actual_moves(positions, after)
         positions, history = after, push_history(history, moves)
+        played.append(moves)
         return moves
 
     expert_before = stats.expert_seconds
@@ -174,33 +169,35 @@ def relabel_instance(
         for j in range(min(settings.horizon, len(paths) - 1)):
             if sim.done:
                 break
-            obs, adj = context.tokenize(positions, history)
+            labelled.append((sim.t, len(rows) - 1))
             labels = actual_moves(paths[j], paths[j + 1])
-            labelled.point.append(len(rows) - 1)
-            labelled.t.append(sim.t)
-            labelled.obs.append(obs)
-            labelled.adj.append(adj)
-            labelled.action.append(labels.astype(np.uint8))
             if not np.array_equal(play(labels.astype(np.int64)), labels):
                 raise RuntimeError(f"instance seed {seeds.seed}: the simulator changed a collision-free expert step")
     stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
-    if not labelled.t:
+    if not labelled:
         return 0
 
     t1 = time.perf_counter()
-    actions = np.stack(labelled.action)
-    keep = kept_timesteps(actions, config, sample_budget, seeds, stats)
+    moves = np.stack(played).astype(np.uint8)
+    steps = np.array([t for t, _ in labelled])
+    keep = steps[kept_timesteps(moves[steps], config, sample_budget, seeds, stats)]
     if len(keep) == 0:
         return 0
-    table_index: dict[int, int] = {}
-    for k in keep.tolist():
-        point = labelled.point[k]
-        if point not in table_index:
-            table_index[point] = writer.add_instance(rows[point])
-        writer.add_sample(labelled.obs[k], labelled.action[k], labelled.adj[k], table_index[point], labelled.t[k])
+    kept = set(keep.tolist())
+    points = sorted({point for t, point in labelled if t in kept})
+    writer.add_plan(drawn.grid.obstacles, drawn.starts, drawn.goals, moves, moves, keep,
+                    _episode_row([rows[k] for k in points]))
     stats.write_seconds += time.perf_counter() - t1
-    count_kept(drawn, actions[keep], stats)
-    for point in table_index:
-        stats.soc += rows[point]["cost"]
-        stats.lower_bound += rows[point]["lower_bound"]
+    count_kept(drawn, moves[keep], stats)
+    stats.soc += sum(rows[k]["cost"] for k in points)
+    stats.lower_bound += sum(rows[k]["lower_bound"] for k in points)
     return len(keep)
+
+
+def _episode_row(points: list[dict[str, Any]]) -> dict[str, Any]:
+    """One instance row for an episode, from the rows of its kept relabel points."""
+    row = dict(points[0])
+    row.update(cost=sum(p["cost"] for p in points), lower_bound=sum(p["lower_bound"] for p in points),
+               makespan=max(p["makespan"] for p in points), solve_ms=sum(p["solve_ms"] for p in points),
+               optimal=all(p["optimal"] for p in points))
+    return row

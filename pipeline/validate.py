@@ -54,8 +54,6 @@ def prepare(config: GenerateConfig, relabel: Any = None) -> Prepared:
     content["benchmark"] = {"maps": len(hashes), "digest": _digest(sorted(hashes))}
     content["tokenizer_version"] = tokenizer.vocab.TOKENIZER_VERSION
     if relabel is not None:
-        if config.schema != 1:  # its samples' histories come from the policy, not from one expert plan
-            raise ConfigError("pipeline relabel writes schema 1 (tokens); --schema 2 is for expert plans only")
         content["relabel"] = relabel.content()
     check_output_folder(config.out)
     check_existing_dataset(config.out, content)

@@ -19,6 +19,7 @@ from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.shard_task import draw_instance
 from pipeline.stats import ShardStats
 from pipeline_helpers import COMMON, needs_parts, run_main
+from tokenizer.vocab import TOKENIZER_VERSION
 from training.evaluation.rollout import actual_moves, empty_history, push_history
 
 pytestmark = needs_parts
@@ -35,26 +36,33 @@ class WaitingPolicy:
 
 
 class RecordingWriter:
-    def __init__(self) -> None:
-        self.instances: list[dict] = []
-        self.samples: list[tuple] = []
+    """Keeps what relabel_instance hands to ShardWriter.add_plan."""
 
-    def add_instance(self, row: dict) -> int:
-        self.instances.append(row)
-        return len(self.instances) - 1
-
-    def add_sample(self, obs, action, adj, index, t) -> None:
-        self.samples.append((obs, action, adj, index, t))
+    def add_plan(self, obstacles, starts, goals, moves, action, keep, instance) -> int:
+        self.moves, self.action, self.keep, self.instance = moves, action, list(keep), instance
+        return 0
 
 
-def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkeypatch):
+def relabelled(root: Path, schema_version: int, settings: RelabelSettings, config: GenerateConfig,
+               seeds: InstanceSeeds) -> list[dict]:
+    """The samples of one relabelled episode, written to a one-shard dataset and read back."""
+    manifest = storage.Manifest.create(root, {"test": "relabel"}, val_fraction=0.0, schema_version=schema_version)
+    writer = storage.ShardWriter(root, "episode", formats=("zarr",), schema_version=schema_version,
+                                 attrs={"tokenizer_version": TOKENIZER_VERSION, "config_hash": manifest.config_hash})
+    written = relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
+    manifest.add_shard(writer.close())
+    dataset = storage.open_dataset(root)
+    assert written == len(dataset)
+    return [dataset[i] for i in range(len(dataset))]
+
+
+def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkeypatch, tmp_path):
     monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample: WaitingPolicy())
     config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=40)
     settings = RelabelSettings("unused.ckpt", "0" * 64, every=3, horizon=2)
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
-    writer = RecordingWriter()
-    written = relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
-    assert written == len(writer.samples) > 4
+    samples = relabelled(tmp_path / "v1", 1, settings, config, seeds)
+    assert len(samples) > 4 and all(s["instance"]["seed"] == seeds.seed for s in samples)
 
     # The reference: wait 3 steps, take the expert's first 2 steps from there, and again.
     drawn = draw_instance("random", seeds, config, frozenset(), ShardStats())
@@ -65,17 +73,21 @@ def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkey
             history, t = push_history(history, np.zeros(drawn.agents, dtype=np.int8)), t + 1
         plan = expert.solve(drawn.grid, positions, drawn.goals, seed=seeds.expert_seed + 1 + point,
                             max_iterations=300)
-        assert writer.instances[point]["cost"] == plan.soc and writer.instances[point]["seed"] == seeds.seed
         for j in range(2):
-            obs, action, adj, index, step = writer.samples[2 * point + j]
+            sample = samples[2 * point + j]
             tokens, adjacency = context.tokenize(plan.paths[j], history)
             moves = actual_moves(plan.paths[j], plan.paths[j + 1])
-            assert (index, step) == (point, t)
-            np.testing.assert_array_equal(obs, tokens)
-            np.testing.assert_array_equal(adj, adjacency)
-            np.testing.assert_array_equal(action, moves)
+            assert sample["t"] == t
+            np.testing.assert_array_equal(sample["obs"], tokens)
+            np.testing.assert_array_equal(sample["adj"], adjacency)
+            np.testing.assert_array_equal(sample["action"], moves)
             history, t = push_history(history, moves), t + 1
         positions = plan.paths[2]
+
+    # Schema 2 stores the episode's plan instead of its tokens: the same samples come back.
+    for v1, v2 in zip(samples, relabelled(tmp_path / "v2", 2, settings, config, seeds), strict=True):
+        for key in ("obs", "action", "adj", "t"):
+            np.testing.assert_array_equal(v1[key], v2[key])
 
 
 def test_every_and_horizon_must_be_positive(tmp_path):
@@ -114,8 +126,8 @@ def test_a_relabel_run_is_a_dataset_that_resumes_verifies_and_repeats(local_ray,
     assert "(0 to make)" in capsys.readouterr().err
     assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), "--every", "5", *RUN]) == 2
 
-    again = tmp_path / "again"
-    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(again), *RUN]) == 0
+    again = tmp_path / "again"  # the same run again, stored as plans: the same samples
+    assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(again), "--schema", "2", *RUN]) == 0
     first, second = by_shard(out), by_shard(again)
     assert first.keys() == second.keys()
     for name, samples in first.items():
@@ -140,7 +152,6 @@ def by_shard(path: Path) -> dict[str, list[dict]]:
     (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every must be at least 1"),
     (["--checkpoint", "CKPT", "--out", "OUT", "--stuck", "6"], "--stuck must be in 0..5"),
     (["--checkpoint", "CKPT"], "needs --out DIR"),
-    (["--checkpoint", "CKPT", "--out", "OUT", "--schema", "2"], "writes schema 1"),
 ])
 def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments, message):
     not_a_checkpoint = tmp_path / "text.ckpt"
@@ -170,7 +181,7 @@ def test_stuck_ends_the_policys_turn_when_an_agent_off_its_goal_has_not_moved(mo
         writer = RecordingWriter()
         settings = RelabelSettings("unused.ckpt", "0" * 64, every=10, horizon=1, stuck=stuck)
         relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
-        steps[stuck] = [t for *_, t in writer.samples]
+        steps[stuck] = writer.keep
     # Agent 0 starts off its goal and waits: without `stuck` the expert comes every 10 policy
     # steps; with stuck=2 after 2 (when the expert has just moved agent 0, after 2 more).
     assert steps[0][:2] == [10, 21]
