@@ -21,7 +21,6 @@ Instances, seeds, the wait cap, shards, the manifest and resuming are those of
 from __future__ import annotations
 
 import functools
-import hashlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from pipeline.filters import WAIT
 from pipeline.seeds import InstanceSeeds
 from pipeline.shard_task import count_kept, draw_instance, kept_timesteps, solve
 from pipeline.stats import ShardStats
+from storage.writer import file_sha256
 from training.evaluation.rollout import HISTORY_LENGTH, actual_moves, empty_history, push_history
 
 
@@ -68,7 +68,7 @@ class RelabelSettings:
             load_checkpoint(str(path))
         except Exception as error:  # any reason it cannot be loaded: one line, before any work
             raise ConfigError(f"--checkpoint {checkpoint}: not a usable training checkpoint ({error})") from None
-        return cls(str(path), _sha256(path), every, horizon, sample, stuck)
+        return cls(str(path), file_sha256(path), every, horizon, sample, stuck)
 
     def content(self) -> dict[str, Any]:
         """The settings that decide the data (the checkpoint by its bytes, not its path)."""
@@ -88,14 +88,6 @@ class RelabelSettings:
     def instance_maker(self) -> Callable[..., int]:
         """`make_instance` of a shard task, for relabelling (see `pipeline.shard_task.run_shard`)."""
         return functools.partial(relabel_instance, settings=self)
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @functools.lru_cache(maxsize=2)

@@ -47,6 +47,17 @@ def shard_split(name: str, val_fraction: float) -> str:
     return "val" if position < val_fraction else "train"
 
 
+def load_all(dataset_dirs: list[str | os.PathLike]) -> list["Manifest"]:
+    """The manifests of several dataset folders read as one; ManifestError if their shards'
+    schema versions differ (a stream holds one kind of shard)."""
+    manifests = [Manifest.load(d) for d in dataset_dirs]
+    versions = sorted({m.schema_version for m in manifests})
+    if len(versions) > 1:
+        names = " + ".join(str(d) for d in dataset_dirs)
+        raise ManifestError(f"{names}: the datasets have different schema versions {versions}")
+    return manifests
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

@@ -36,7 +36,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from storage import schema
-from storage.manifest import Manifest
+from storage.manifest import Manifest, load_all
 from storage.schema import StorageError
 from storage.shards import Block, ShardError, ZarrShard, open_shard
 
@@ -183,10 +183,7 @@ class ShardStream(IterableDataset):
             raise StorageError(f"block_samples must be positive, got {block_samples}")
         if epochs is not None and epochs < 1:
             raise StorageError(f"epochs must be positive or None, got {epochs}")
-        manifests = [Manifest.load(root) for root in self.roots]
-        if len({m.schema_version for m in manifests}) > 1:
-            raise StorageError(f"{self.name}: the datasets have different schema versions "
-                               f"({', '.join(str(m.schema_version) for m in manifests)})")
+        manifests = load_all(self.roots)
         self.broken: list[tuple[str, str]] = []
         self.shards: list[dict] = []
         self._shard_roots: list[Path] = []  # the dataset folder of each shard

@@ -16,7 +16,8 @@ from typing import Any, Iterator
 import lightning as L
 import torch
 
-from storage import Manifest, ShardStream, StorageError, StreamLoader
+from storage import ShardStream, StorageError, StreamLoader
+from storage.manifest import load_all
 
 STREAM_STATE = "stream_state"  # batch key: the stream position once this batch is consumed
 
@@ -60,11 +61,8 @@ class ValidationLoader(StreamLoader):
 def dataset_identity(path: str | Path | list[str]) -> tuple[str, int]:
     """The dataset's manifest id (the hash of its generation config; several folders: their
     ids joined by '+') and shard schema version (which several folders must share)."""
-    manifests = [Manifest.load(p) for p in (path if isinstance(path, list) else [path])]
-    versions = {m.schema_version for m in manifests}
-    if len(versions) > 1:
-        raise StorageError(f"the datasets have different schema versions {sorted(versions)}")
-    return "+".join(m.config_hash for m in manifests), versions.pop()
+    manifests = load_all(path if isinstance(path, list) else [path])
+    return "+".join(m.config_hash for m in manifests), manifests[0].schema_version
 
 
 class ShardDataModule(L.LightningDataModule):

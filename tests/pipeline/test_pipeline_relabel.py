@@ -18,6 +18,7 @@ from pipeline.relabel import RelabelSettings, relabel_instance
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.shard_task import draw_instance
 from pipeline.stats import ShardStats
+from storage.writer import file_sha256
 from pipeline_helpers import COMMON, needs_parts, run_main
 from tokenizer.vocab import TOKENIZER_VERSION
 from training.evaluation.rollout import actual_moves, empty_history, push_history
@@ -119,7 +120,7 @@ def test_a_relabel_run_is_a_dataset_that_resumes_verifies_and_repeats(local_ray,
     out = tmp_path / "relabelled"
     assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), *RUN]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["config"]["relabel"]["checkpoint_sha256"] == relabel._sha256(checkpoint)
+    assert manifest["config"]["relabel"]["checkpoint_sha256"] == file_sha256(checkpoint)
     assert manifest["totals"]["samples"] > 0 and storage.verify(out).ok
     capsys.readouterr()
     assert run_main(["relabel", "--checkpoint", str(checkpoint), "--out", str(out), *RUN]) == 0

@@ -184,3 +184,9 @@ def test_several_folders_read_as_one_stream_each_sample_once_per_epoch(many_shar
     straight = first_batches(storage.StreamLoader(storage.ShardStream(
         [many_shards, other], "train", shuffle_buffer=8, seed=0, epochs=None), batch_size=4), 7, _batch_samples)
     assert resumed == straight[3:]
+
+
+def test_folders_of_different_schema_versions_are_refused(many_shards, tmp_path):
+    storage.Manifest.create(tmp_path / "plans", {"plans": True}, schema_version=2)
+    with pytest.raises(storage.StorageError, match=r"different schema versions \[1, 2\]"):
+        storage.ShardStream([many_shards, tmp_path / "plans"], "train")

@@ -21,7 +21,7 @@ HISTORY_LENGTH = 5
 NO_MOVE = -1  # history entry before the episode had five steps (token `n`)
 # Action codes 0 wait, 1 up, 2 down, 3 left, 4 right (DESIGN 3.1), looked up by (drow+1)*3 + dcol+1.
 _ACTION_OF_DELTA = np.full(9, NO_MOVE, dtype=np.int8)
-for _action, (_dr, _dc) in enumerate([(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)]):
+for _action, (_dr, _dc) in enumerate(mapf.ACTION_DELTAS.tolist()):
     _ACTION_OF_DELTA[(_dr + 1) * 3 + _dc + 1] = _action
 
 
