@@ -13,7 +13,7 @@ import subprocess
 from datetime import datetime
 from pathlib import Path
 
-from mapf.io_util import atomic_write_text
+from mapf.io_util import atomic_write_text, source_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
@@ -37,11 +37,7 @@ def machine_text(info: dict) -> str:
 
 def commit() -> str:
     """Short hash of the checked-out commit, or "unknown" outside a git checkout."""
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=ROOT).stdout.strip() or "unknown"
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    return source_commit(ROOT)
 
 
 def write_results(name: str, payload: dict, *, info: dict | None = None, out: Path | None = None) -> Path:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import statistics
 import subprocess
@@ -22,6 +21,8 @@ import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
+import benchlib  # noqa: E402
 
 import expert
 import mapf
@@ -157,23 +158,6 @@ def large_here(num_agents: int, budget: float) -> dict:
     return row
 
 
-def machine() -> str:
-    try:
-        model = next(line.split(":", 1)[1].strip() for line in subprocess.run(
-            ["lscpu"], capture_output=True, text=True).stdout.splitlines() if line.startswith("Model name"))
-    except (OSError, StopIteration):
-        model = "unknown CPU"
-    return f"{model}, {os.cpu_count()} cores"
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="few seeds and short budgets (a smoke run)")
@@ -205,7 +189,8 @@ def main() -> None:
             rows += batch
             groups[f"{name}, {budget:g} s"] = batch
             print(f"done: {name}, {budget:g} s", file=sys.stderr, flush=True)
-    print(f"# expert benchmark ({machine()}, {time.strftime('%Y-%m-%d')}, commit {commit()})")
+    info = benchlib.machine()
+    print(f"# expert benchmark ({benchlib.machine_text(info)}, {info['date'][:10]}, commit {benchlib.commit()})")
     print_quality("Quality and time to first solution (lacam*, default options)", groups)
 
     ablation_groups = {}
@@ -256,11 +241,7 @@ def main() -> None:
               f"{r['cpu_share']:.2f} | {fmt(r.get('soc_over_lb'), '.4f')} | {r['distance_mb']:.0f} | "
               f"{r['peak_rss_mb']:.0f} |")
 
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "commit": commit(),
-                               "options": asdict(defaults), "rows": rows}, indent=1))
-    tmp.replace(args.out)
+    benchlib.write_results("expert", {"options": asdict(defaults), "rows": rows}, info=info, out=args.out)
     print(f"\nwrote {args.out}", file=sys.stderr)
 
 

@@ -172,6 +172,7 @@ def run_dagger(args: argparse.Namespace) -> int:
     print(dagger.format_rounds(rows, plan.out))
     chosen = plan.out / dagger.STATE
     print(f"chosen checkpoint: {dagger.read_state(plan.out)['result']['chosen']} (all results: {chosen})")
+    print(f"policy: {plan.out / dagger.POLICY} (weights only; how it was made: {plan.out / dagger.RECIPE})")
     return 0
 
 

@@ -15,6 +15,9 @@ Everything lives under one folder (`out`):
     OUT/round_K/fit/version_N/      round K's training run (TensorBoard + checkpoints)
     OUT/round_K/selection.json      held-out success of each candidate checkpoint
     OUT/tensorboard/                one point per round: held-out success, data, steps
+    OUT/policy.ckpt, policy.json    at the end: the chosen checkpoint's weights alone and how
+                                    they were made (copied to training/pretrained/, the policy
+                                    the package ships)
 
 Each stage is a resumable command of its own (generate, relabel, fit continue where they
 stopped; selection keeps every finished score), so a kill anywhere loses at most the work in
@@ -26,23 +29,28 @@ come from the project's generators with seeds far from every training seed
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
+import signal
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, Iterator, TextIO
 
 import mapf
 from mapf.config import (ConfigError, Setting, Values, boolean, choice, integer, list_of, number, resolve,
                          text)
-from mapf.io_util import atomic_write_text
+from mapf.io_util import atomic_path, atomic_write_text, package_version, source_commit
 
 REPO = Path(__file__).resolve().parents[1]
 MODES = ("aggregate", "fine_tune")
 STATE = "dagger.json"
+POLICY = "policy.ckpt"
+RECIPE = "policy.json"
 RUN_SETTINGS = ("out", "workers", "threads")  # where and how fast: a re-run may change them
 
 
@@ -229,7 +237,8 @@ class Loop:
             print(f"[dagger] {name}: done", file=self.log)
             return done
         print(f"[dagger] {name} ...", file=self.log, flush=True)
-        result = run()
+        started = time.monotonic()
+        result = {**run(), "wall_s": round(time.monotonic() - started, 1)}  # of the run that finished it
         self.state["stages"][name] = result
         self.plan.out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.plan.out / STATE, json.dumps(self.state, indent=1) + "\n")
@@ -256,7 +265,25 @@ class Loop:
             self._log_round(k, rows[-1], picked)
         self.state["result"] = {"chosen": best["checkpoint"], "held_out_success": best["success"], "rounds": rows}
         atomic_write_text(plan.out / STATE, json.dumps(self.state, indent=1) + "\n")
+        self._export(self.state["result"])
         return rows
+
+    def _export(self, result: dict[str, Any]) -> None:
+        """OUT/policy.ckpt: the chosen checkpoint's weights alone (what `Policy.load`, `training
+        evaluate --checkpoint` and `fit --init-from` read, without the optimizer state), and
+        OUT/policy.json: how it was made, with paths relative to OUT."""
+        from training.policy import Policy
+
+        out = self.plan.out
+        with atomic_path(out / POLICY) as tmp:
+            Policy.load(result["chosen"]).save(tmp)
+        recipe = {"checkpoint": POLICY, "commit": source_commit(REPO), "package_version": package_version(),
+                  "identity": self.state["identity"], "settings": self.state["settings"],
+                  "held_out": {key: self.plan[f"select.{key}"] for key in
+                               ("map_types", "agents", "instances", "seed", "sample", "max_episode_steps")},
+                  "result": result, "stages": self.state["stages"]}
+        text = json.dumps(recipe, indent=1, default=list) + "\n"
+        atomic_write_text(out / RECIPE, text.replace(f'"{out}/', '"').replace(f'"{out}"', '"."'))
 
     # --- the stages ---------------------------------------------------------------------------
 
@@ -298,11 +325,16 @@ class Loop:
         scores_path = plan.round_dir(k) / "selection.json"
         scores = json.loads(scores_path.read_text()) if scores_path.is_file() else {}
         candidates = _candidates(Path(fitted["version_dir"], "checkpoints"), fitted["steps"])
-        for checkpoint, step in candidates:
-            if str(checkpoint) not in scores:
-                scores[str(checkpoint)] = held_out_success(plan, checkpoint)
-                atomic_write_text(scores_path, json.dumps(scores, indent=1) + "\n")
-                self._log_candidate(fitted["version_dir"], step, scores[str(checkpoint)])
+        try:
+            with _sigterm_interrupts():
+                for checkpoint, step in candidates:
+                    if str(checkpoint) not in scores:
+                        scores[str(checkpoint)] = held_out_success(plan, checkpoint)
+                        atomic_write_text(scores_path, json.dumps(scores, indent=1) + "\n")
+                        self._log_candidate(fitted["version_dir"], step, scores[str(checkpoint)])
+        except KeyboardInterrupt:
+            raise Interrupted(f"round {k}'s selection was interrupted ({len(scores)} of {len(candidates)} "
+                              "candidates scored)") from None
         if not scores:
             raise DaggerError(f"round {k}: no checkpoint to choose from in {fitted['version_dir']}")
         best = max(scores, key=lambda c: (scores[c]["mean"], c))  # ties: the later step
@@ -327,6 +359,19 @@ class Loop:
             writer.add_scalar("dagger/agent_rows", row["agent_rows"], k)
             for map_type, rate in picked["scores"][picked["checkpoint"]]["by_map_type"].items():
                 writer.add_scalar(f"dagger/held_out_{map_type}", rate, k)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM stops the block as Ctrl-C does (generation and fits handle it themselves)."""
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _candidates(checkpoints: Path, steps: int) -> list[tuple[Path, int]]:

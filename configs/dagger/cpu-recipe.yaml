@@ -1,6 +1,8 @@
 # The CPU recipe of docs/RESULTS.md (section 6): expert data on the three training map types,
-# the 88 k-parameter quick model, then three DAgger rounds relabelling up to 64 agents, each
-# round's checkpoint picked on generated held-out random and mazes maps at 32 agents.
+# the 88 k-parameter quick model, then two DAgger rounds, each relabelling the current
+# policy's closed-loop states at 16-32 agents and fine-tuning on them alone (an aggregate with
+# the expert data drowns the relabelled states: 0.2 M rows beside 1.5 M), each round's
+# checkpoint picked on generated held-out random and mazes maps at 24 agents.
 #   pipeline dagger --config configs/dagger/cpu-recipe.yaml --workers 2 --threads 2
 name: cpu-recipe
 out: runs/dagger/cpu-recipe
@@ -12,14 +14,14 @@ train:
   config: configs/train/quick.yaml
   set: ["validation.every_n_steps=0", "optim.warmup_steps=100"]
   steps: 2000
-rounds: 3
+rounds: 2
 round:
-  mode: aggregate
-  steps: 1500
+  mode: fine_tune
+  steps: 1200
   set: ["optim.lr=1.0e-3", "optim.min_lr=1.0e-4", "optim.warmup_steps=20"]
 relabel:
-  instances: 400
-  set: ["maps=random,mazes", "mix=0.5,0.5", "agents=16,24,32,48,64", "max_iterations=2000",
+  instances: 800
+  set: ["maps=random,mazes", "mix=0.5,0.5", "agents=16,24,32", "max_iterations=2000",
         "max_wait_fraction=0.3", "shard_instances=20", "format=zarr"]
   every: 4
   horizon: 4
@@ -28,7 +30,7 @@ relabel:
 select:
   candidates: 3
   map_types: [random, mazes]
-  agents: 32
+  agents: 24
   instances: 16
   seed: 11
   sample: true

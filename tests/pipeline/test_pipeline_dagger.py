@@ -1,13 +1,17 @@
 """`pipeline dagger`: bad settings refused before any work; the loop end to end, resumed
-after a failed stage without redoing the finished ones; another config into the same folder
-refused."""
+after a SIGTERM and after a failed stage without redoing the finished ones, and its exported
+policy; another config into the same folder refused."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 from pathlib import Path
 
 import pytest
+
+from pipeline import dagger
 
 from pipeline_helpers import COMMON, run_main
 
@@ -50,6 +54,12 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
                                                                                 expert_data):
     out = tmp_path / "loop"
     argv = ["dagger", "--out", str(out), "--set", f"expert.data={expert_data}", *TINY]
+    with monkeypatch.context() as patch:  # a SIGTERM while the first candidate plays
+        patch.setattr(dagger, "held_out_success", lambda plan, checkpoint: os.kill(os.getpid(), signal.SIGTERM))
+        assert run_main(argv) == 130
+    assert "round 0's selection was interrupted (0 of 2 candidates scored)" in capsys.readouterr().err
+    assert sorted(json.loads((out / "dagger.json").read_text())["stages"]) == ["expert", "round_0/fit"]
+
     monkeypatch.setenv("LCMAPF_FAIL_SHARD", "random-00000:9")  # the relabel shard fails every retry
     assert run_main(argv) == 1
     state = json.loads((out / "dagger.json").read_text())
@@ -74,8 +84,26 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
     scores = json.loads((out / "round_1" / "selection.json").read_text())
     assert len(scores) == 2 and all(0.0 <= s["mean"] <= 1.0 for s in scores.values())
     assert "held-out success" in captured.out and "chosen checkpoint:" in captured.out
+    assert all(stage["wall_s"] >= 0 for stage in state["stages"].values())
+    _check_exported_policy(out, Path(state["result"]["chosen"]))
 
     assert run_main([*argv, "--threads", "2"]) == 0  # how fast is no part of the loop's identity
     assert "[dagger] round_1/select: done" in capsys.readouterr().err
     assert run_main(argv + ["--set", "rounds=2"]) == 2
     assert "holds a DAgger loop of another config" in capsys.readouterr().err
+
+
+def _check_exported_policy(out: Path, chosen: Path) -> None:
+    """OUT/policy.ckpt holds the chosen checkpoint's weights alone; policy.json says how they
+    were made, with no path of this machine in it."""
+    import torch
+
+    from training.policy import Policy
+
+    exported, picked = Policy.load(out / "policy.ckpt").model.state_dict(), Policy.load(chosen).model.state_dict()
+    assert exported.keys() == picked.keys() and all(torch.equal(exported[k], picked[k]) for k in picked)
+    assert (out / "policy.ckpt").stat().st_size < chosen.stat().st_size / 2  # no optimizer state
+    text = (out / "policy.json").read_text()
+    recipe = json.loads(text)
+    assert str(out) not in text and recipe["result"]["chosen"].startswith("round_")
+    assert recipe["checkpoint"] == "policy.ckpt" and recipe["commit"] and recipe["identity"]
