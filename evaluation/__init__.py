@@ -5,7 +5,9 @@ It sits between the data layers and the trainer (docs/architecture.md): it impor
 `expert` and `tokenizer`, never `training` or `pipeline`. A trained checkpoint plays through
 `training.ModelPolicy`, which implements this package's `EvalPolicy` protocol.
 
-Modules: `suites` (benchmark folders -> instances), `baselines` (published results), `episode`
+Modules: `suites` (benchmark folders -> instances; the packaged sets in `benchmark/` are the
+default), `packed` (the package's compact suite file) and `pack_benchmark` (its converter from
+a pogema-benchmark checkout), `baselines` (published results), `episode`
 (the episode loop and move history, the `EvalPolicy` protocol), `baseline_policies` (expert,
 greedy, random), `shield` (CS-PIBT as a policy option), `variants` (`PolicySpec`: a picklable
 policy variant), `runner` (jobs, Ray workers), `cluster` (joining Ray), `held_out` (generated

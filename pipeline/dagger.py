@@ -51,7 +51,9 @@ MODES = ("aggregate", "fine_tune")
 STATE = "dagger.json"
 POLICY = "policy.ckpt"
 RECIPE = "policy.json"
-RUN_SETTINGS = ("out", "workers", "threads")  # where and how fast: a re-run may change them
+# Where and how fast, and how far (no stage's result depends on how many rounds follow it): a
+# re-run may change these; more rounds extend a finished loop.
+RUN_SETTINGS = ("out", "workers", "threads", "rounds")
 
 
 def _overrides(value: Any) -> list[str]:
@@ -227,8 +229,8 @@ class Loop:
 
     def __init__(self, plan: Plan, log: TextIO | None = None) -> None:
         self.plan, self.log = plan, log or sys.stderr
-        self.state = read_state(plan.out) or {"identity": plan.identity(), "settings": plan.values.nested(),
-                                              "stages": {}}
+        self.state = read_state(plan.out) or {"identity": plan.identity(), "stages": {}}
+        self.state["settings"] = plan.values.nested()  # this run's (RUN_SETTINGS may differ)
 
     def stage(self, name: str, run: Callable[[], dict[str, Any]]) -> dict[str, Any]:
         """The result of stage `name`: recorded, or run now and recorded."""

@@ -89,8 +89,12 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
 
     assert run_main([*argv, "--threads", "2"]) == 0  # how fast is no part of the loop's identity
     assert "[dagger] round_1/select: done" in capsys.readouterr().err
-    assert run_main(argv + ["--set", "rounds=2"]) == 2
+    assert run_main(argv + ["--set", "relabel.every=2"]) == 2
     assert "holds a DAgger loop of another config" in capsys.readouterr().err
+    assert run_main(argv + ["--set", "rounds=2"]) == 0  # one more round extends the finished loop
+    err = capsys.readouterr().err
+    assert "[dagger] round_1/select: done" in err and "[dagger] round_2/relabel ..." in err
+    assert [r["round"] for r in json.loads((out / "dagger.json").read_text())["result"]["rounds"]] == [0, 1, 2]
 
 
 def _check_exported_policy(out: Path, chosen: Path) -> None:
