@@ -279,7 +279,7 @@ class Loop:
         out = self.plan.out
         with atomic_path(out / POLICY) as tmp:
             Policy.load(result["chosen"]).save(tmp)
-        recipe = {"checkpoint": POLICY, "commit": source_commit(REPO), "package_version": package_version(),
+        recipe = {"commit": source_commit(REPO), "package_version": package_version(),
                   "identity": self.state["identity"], "settings": self.state["settings"],
                   "held_out": {key: self.plan[f"select.{key}"] for key in
                                ("map_types", "agents", "instances", "seed", "sample", "max_episode_steps")},

@@ -110,4 +110,4 @@ def _check_exported_policy(out: Path, chosen: Path) -> None:
     text = (out / "policy.json").read_text()
     recipe = json.loads(text)
     assert str(out) not in text and recipe["result"]["chosen"].startswith("round_")
-    assert recipe["checkpoint"] == "policy.ckpt" and recipe["commit"] and recipe["identity"]
+    assert recipe["commit"] and recipe["identity"] and recipe["settings"]["rounds"] == 1
