@@ -331,9 +331,12 @@ class Loop:
             with _sigterm_interrupts():
                 for checkpoint, step in candidates:
                     if str(checkpoint) not in scores:
-                        scores[str(checkpoint)] = held_out_success(plan, checkpoint)
+                        scores[str(checkpoint)] = score = held_out_success(plan, checkpoint)
                         atomic_write_text(scores_path, json.dumps(scores, indent=1) + "\n")
-                        self._log_candidate(fitted["version_dir"], step, scores[str(checkpoint)])
+                        rates = ", ".join(f"{m} {r:.2f}" for m, r in score["by_map_type"].items())
+                        print(f"[dagger] round_{k}/select: step {step:,}: {score['mean']:.3f} ({rates})",
+                              file=self.log, flush=True)
+                        self._log_candidate(fitted["version_dir"], step, score)
         except KeyboardInterrupt:
             raise Interrupted(f"round {k}'s selection was interrupted ({len(scores)} of {len(candidates)} "
                               "candidates scored)") from None

@@ -113,7 +113,8 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
     accumulate = trainer["accumulate_grad_batches"]
     callbacks: list[L.Callback] = [
         ModelCheckpoint(dirpath=target.checkpoint_dir, filename="step-{step:08d}", auto_insert_metric_name=False,
-                        every_n_train_steps=config["checkpoint"]["every_n_steps"], save_top_k=-1, save_last=True),
+                        every_n_train_steps=config["checkpoint"]["every_n_steps"], save_top_k=-1, save_last=True,
+                        enable_version_counter=False),  # LastCheckpoint writes last.ckpt too: overwrite, no last-v1
         LastCheckpoint(target.last_checkpoint),
         Throughput(),
         ConsoleProgress(target.last_checkpoint, plan.train_rows),
@@ -156,9 +157,11 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
 
 def quiet_lightning() -> None:
     """Keep Lightning's informational lines (accelerator report, advertisements, "max_steps
-    reached") and one deprecation inside Lightning itself off the console; its warnings stay."""
+    reached"), one deprecation inside Lightning itself and its note that a resumed run's
+    checkpoint folder is not empty off the console; its other warnings stay."""
     logging.getLogger("lightning.pytorch.utilities.rank_zero").setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated")
+    warnings.filterwarnings("ignore", message=r"Checkpoint directory .* exists and is not empty")
 
 
 def run_fit(plan: FitPlan) -> L.Trainer:

@@ -74,6 +74,7 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
     captured = capsys.readouterr()
     for stage in ("expert", "round_0/fit", "round_0/select"):
         assert f"[dagger] {stage}: done" in captured.err  # not redone
+    assert "[dagger] round_1/select: step 2: " in captured.err  # each candidate's score as it is measured
     state = json.loads((out / "dagger.json").read_text())
     rounds = state["result"]["rounds"]
     assert [r["round"] for r in rounds] == [0, 1] and rounds[1]["steps"] == 2

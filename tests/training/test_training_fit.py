@@ -63,6 +63,16 @@ def finished_run(dataset, tmp_path_factory) -> tuple[Path, Path]:
     return config, root / "runs"
 
 
+def test_a_run_keeps_one_last_checkpoint(dataset, tmp_path):
+    # Lightning's ModelCheckpoint (after validation) and the trainer's own LastCheckpoint (at the
+    # end) both write last.ckpt: the second overwrites it rather than adding last-v1.ckpt.
+    config = write_config(tmp_path / "tiny.yaml", trainer={"max_steps": 5}, checkpoint={"every_n_steps": 100},
+                          validation={"every_n_steps": 2, "batches": 1})
+    assert fit(config, dataset, tmp_path / "runs") == 0
+    assert sorted(p.name for p in (tmp_path / "runs" / "tiny" / "version_0" / "checkpoints").iterdir()) == [
+        "last.ckpt"]
+
+
 def test_fit_logs_to_tensorboard_and_writes_versioned_checkpoints(finished_run, dataset):
     config, runs = finished_run
     version = runs / "tiny" / "version_0"
