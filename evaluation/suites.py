@@ -81,7 +81,8 @@ def find_suite(benchmark_dir: Path | str, name: str) -> Path:
                if packed.is_packed(p) or (p.is_dir() and any(p.glob("*-mapf.yaml")))}
     found = [p for stem, p in entries.items() if stem == name or stem.endswith(f"-{name}")]
     if not found:
-        raise BenchmarkError(f"{root}: no suite {name!r} (suites here: {', '.join(entries) or 'none'})")
+        names = [stem.split("-", 1)[1] if stem.split("-", 1)[0].isdigit() else stem for stem in entries]
+        raise BenchmarkError(f"{root}: no suite {name!r} (suites here: {', '.join(names) or 'none'})")
     if len(found) > 1:
         raise BenchmarkError(f"{root}: suite {name!r} is ambiguous ({', '.join(p.name for p in found)})")
     return found[0]

@@ -81,7 +81,7 @@ def test_a_pogema_benchmark_folder_reads_as_the_packaged_one(suites: dict, pogem
 
 
 def test_missing_suite_and_folder_are_named(benchmark_dir: Path, tmp_path: Path) -> None:
-    with pytest.raises(BenchmarkError, match="no suite .forest.*suites here: 01-random"):
+    with pytest.raises(BenchmarkError, match="no suite .forest.*suites here: random, mazes"):
         load_suite(benchmark_dir, "forest")
     with pytest.raises(BenchmarkError, match="benchmark folder not found"):
         load_suite(tmp_path / "nowhere", "random")
