@@ -36,7 +36,7 @@ from evaluation.runner import EpisodeRunner, episode_seed, Job
 from evaluation.shield import SHIELDS
 from evaluation.suites import BenchmarkError, default_benchmark_dir, load_suite, Suite, SUITE_NAMES
 from evaluation.summary import episode_key, format_table, summarize, variant_label
-from evaluation.variants import ModelSupport, POLICY_KINDS, PolicySpec, SHIELDED_KINDS
+from evaluation.variants import compile_setting, ModelSupport, POLICY_KINDS, PolicySpec, SHIELDED_KINDS, should_compile
 from mapf import config
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text, package_version
@@ -73,6 +73,7 @@ SCHEMA: dict[str, config.Setting] = {
     "neighbor_limit": config.Setting((None,), config.list_of(_count_or_all(1, NUM_SLOTS))),
     "shield": config.Setting(None, config.choice(SHIELDS, what="shield", optional=True)),
     "sample": config.Setting(False, config.boolean()),
+    "compile": config.Setting("auto", compile_setting),
     "seed": config.Setting(0, config.integer(minimum=0)),
     "workers": config.Setting(1, config.integer(minimum=1)),
     "threads": config.Setting(1, config.integer(minimum=1)),
@@ -86,7 +87,7 @@ SCHEMA: dict[str, config.Setting] = {
     "animate": config.Setting(None, config.text(optional=True)),
     "plots": config.Setting(True, config.boolean()),
 }
-MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample")
+MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample", "compile")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -115,6 +116,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sampling.add_argument("--sample", dest="sample", action="store_const", const=True, help="sample actions")
     sampling.add_argument("--argmax", dest="sample", action="store_const", const=False, help="most likely action (default)")
     model.add_argument("--device", help="torch device for the model (default cpu)")
+    model.add_argument("--compile", help="true, false or auto (default): torch.compile the network; auto when each "
+                                         "worker plays at least 16 model episodes (a warm-up of seconds, then ~1.8x "
+                                         "faster steps on CPU)")
     run = parser.add_argument_group("running")
     run.add_argument("--seed", help="base seed of every episode (default 0)")
     run.add_argument("--workers", help="parallel Ray workers (default 1: in this process)")
@@ -235,6 +239,10 @@ def resolve_settings(args: argparse.Namespace, model: ModelSupport | None = None
         agents[suite.name] = wanted
     _animation_target(s["animate"])
     variants = _policy_variants(s, model)
+    model_episodes = sum(v.kind == "model" for v in variants) * sum(
+        len(agents[suite.name]) * len(suite.select(s["max_instances"])) for suite in suites)
+    compiled = should_compile(s["compile"], model_episodes, s["workers"])
+    variants = [dataclasses.replace(v, compile=compiled) if v.kind == "model" else v for v in variants]
     reference = None
     if s["reference"] == "expert" and all(v.kind != "expert" for v in variants):
         reference = PolicySpec(kind="expert", expert_time_limit=s["expert_time_limit"], expert_mode=s["expert_mode"],

@@ -6,10 +6,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from mapf import config
 from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolicy
 from evaluation.episode import EvalPolicy
 
 POLICY_KINDS = ("model", "expert", "greedy", "random")
+# Model episodes per worker from which `compile: auto` compiles the network: its warm-up (~10 s
+# a process with torch's cache warm, ~30 s cold) is then repaid by ~1.8x faster steps
+# (docs/benchmarks/rollout.md: a 24-agent, 128-step episode saves ~2 s).
+COMPILE_FROM_EPISODES = 16
 SHIELDED_KINDS = ("model", "greedy")  # the policies whose choices CS-PIBT can resolve
 
 
@@ -25,6 +30,7 @@ class PolicySpec:
     neighbor_limit: int | None = None  # None: all 13 slots
     shield: str | None = None  # "cs-pibt" or None
     sample: bool = False  # sample actions from the policy's distribution instead of argmax
+    compile: bool = False  # torch.compile the network (same actions up to float rounding, faster)
     expert_time_limit: float = 1.0
     expert_mode: str = "lacam*"
     expert_iterations: int | None = None
@@ -47,6 +53,23 @@ class PolicySpec:
             "shield": self.shield,
             "sampling": "sample" if self.sample else "argmax",
         }
+
+
+def should_compile(setting: bool | str, episodes: int, workers: int) -> bool:
+    """A `compile` setting (true, false or "auto") for a run of `episodes` model episodes."""
+    if setting == "auto":
+        return episodes >= COMPILE_FROM_EPISODES * workers
+    return bool(setting)
+
+
+def compile_setting(value: object) -> bool | str:
+    """The check of a `compile` setting: true, false or auto."""
+    if isinstance(value, str) and value.lower() == "auto":
+        return "auto"
+    try:
+        return config.boolean()(value)
+    except ValueError:
+        raise ValueError(f"expected true, false or auto, got {value!r}") from None
 
 
 def build_policy(spec: PolicySpec) -> EvalPolicy:

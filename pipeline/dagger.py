@@ -419,16 +419,17 @@ def held_out_success(plan: Plan, checkpoint: Path) -> dict[str, Any]:
     """The success rate of a checkpoint on the loop's held-out instances, overall and per map
     type (decentralised, no shield), played on the loop's Ray workers."""
     from evaluation.runner import EpisodeRunner, Job
-    from evaluation.variants import PolicySpec
+    from evaluation.variants import PolicySpec, should_compile
     from training.policy import build_model_policy
 
-    spec = PolicySpec(kind="model", checkpoint=str(checkpoint), sample=plan["select.sample"],
-                      model_builder=build_model_policy)
     instances = held_out_instances(plan)
+    workers = plan["workers"] or os.cpu_count() or 1
+    spec = PolicySpec(kind="model", checkpoint=str(checkpoint), sample=plan["select.sample"],
+                      compile=should_compile("auto", len(instances), workers), model_builder=build_model_policy)
     jobs = [Job(index=i, policy=spec, instance=instance, seed=plan["select.seed"] + i)
             for i, instance in enumerate(instances)]
     solved: dict[str, list[float]] = {}
-    with EpisodeRunner(workers=plan["workers"] or os.cpu_count() or 1) as runner:
+    with EpisodeRunner(workers=workers) as runner:
         for result in runner.run(jobs):
             if result.row is None:
                 raise DaggerError(f"{checkpoint}: a held-out episode failed ({result.error})")

@@ -14,6 +14,7 @@ shards it made, so that every shard has been checked by the run that reports the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import shutil
@@ -28,6 +29,7 @@ import ray.exceptions
 
 import storage
 from evaluation import cluster
+from evaluation.variants import should_compile
 from mapf.cli_util import fail
 from pipeline.faults import counter_folder
 from pipeline.shard_plan import ShardSpec
@@ -155,6 +157,10 @@ class _Run:
                                                retry_exceptions=list(TRANSIENT_ERRORS))  # fmt: skip
         attrs = {"config_hash": self.manifest.config_hash, "tokenizer_version": self.prepared.content["tokenizer_version"]}
         hashes = ray.put(self.prepared.benchmark_hashes)
+        relabel = self.prepared.relabel
+        if relabel is not None:  # compile the policy where each worker plays enough episodes
+            episodes = len(self.pending) * config.shard_instances
+            relabel = dataclasses.replace(relabel, compile=should_compile("auto", episodes, self.capacity))
         queue = list(reversed(self.pending))
         in_flight: dict[ray.ObjectRef, tuple[ShardSpec, float]] = {}
         try:
@@ -163,7 +169,7 @@ class _Run:
                     spec = queue.pop()
                     shard_attrs = {**attrs, "map_type": spec.map_type, "shard_id": spec.shard_id}
                     job = ShardJob(spec, config, self.dataset_dir, shard_attrs, fault=self.prepared.faults.get(spec.name),
-                                   relabel=self.prepared.relabel)
+                                   relabel=relabel)
                     in_flight[remote.remote(job, hashes)] = (spec, time.monotonic())
                 ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
                 for ref in ready:

@@ -50,6 +50,7 @@ class RelabelSettings:
     horizon: int = 4  # expert steps kept (and played) from each point
     sample: bool = True  # the policy samples its actions (else argmax)
     stuck: int = 0  # > 0: a relabel point also as soon as an agent off its goal has not moved for this many steps
+    compile: bool = False  # torch.compile the policy (decided by the driver from the episodes per worker)
 
     @classmethod
     def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool,
@@ -94,14 +95,14 @@ class RelabelSettings:
 
 
 @functools.lru_cache(maxsize=2)
-def _policy(checkpoint: str, sample: bool) -> Any:
+def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
     """One ModelPolicy per worker process (Ray reuses workers across shard tasks)."""
     import torch
 
     from training.policy import ModelPolicy, load_checkpoint
 
     torch.set_num_threads(1)  # one Ray CPU per task; a step's batch is small
-    return ModelPolicy(load_checkpoint(checkpoint), sample=sample)
+    return ModelPolicy(load_checkpoint(checkpoint, compile=compile), sample=sample)
 
 
 def relabel_instance(
@@ -126,7 +127,7 @@ def relabel_instance(
     if drawn is None:
         return 0
     t0 = time.perf_counter()
-    player = _policy(settings.checkpoint, settings.sample)
+    player = _policy(settings.checkpoint, settings.sample, settings.compile)
     instance = drawn.instance
     player.reset(instance, seeds.expert_seed)
     sim = mapf.Simulator(instance.grid, instance.starts, instance.goals, max_episode_steps=instance.max_episode_steps)

@@ -8,6 +8,7 @@ closed-loop check of `training fit`, `pipeline relabel`).
 
 from __future__ import annotations
 
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -51,15 +52,24 @@ class Policy:
     """A trained network acting for every agent of an instance (decentralised: each agent's
     action depends on its own observation and the messages of its adjacency only)."""
 
-    def __init__(self, model: LCMAPF, device: str | torch.device = "cpu", bf16: bool = False) -> None:
+    def __init__(self, model: LCMAPF, device: str | torch.device = "cpu", bf16: bool = False,
+                 compile: bool = False) -> None:
+        """`compile`: `torch.compile` the network for any number of agents (dynamic shapes): the
+        first steps of a process take seconds to compile (~10 s with torch's on-disk cache warm,
+        ~30 s cold), then a step runs ~1.8x faster on CPU (docs/benchmarks/rollout.md); worth it
+        for many episodes. The outputs equal the eager network's to float rounding."""
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.bf16 = bf16
+        self.compiled = compile
+        if compile:
+            self.model.compile(dynamic=True)
 
     @classmethod
-    def load(cls, ckpt_path: str | Path, device: str | torch.device = "cpu", bf16: bool = False) -> "Policy":
+    def load(cls, ckpt_path: str | Path, device: str | torch.device = "cpu", bf16: bool = False,
+             compile: bool = False) -> "Policy":
         """The network of a checkpoint file, or of `"pretrained"`: the policy the package ships."""
-        return cls(model_from_checkpoint(checkpoint_file(ckpt_path)), device, bf16)
+        return cls(model_from_checkpoint(checkpoint_file(ckpt_path)), device, bf16, compile)
 
     def save(self, path: str | Path) -> None:
         """A weights-only checkpoint (no optimizer or data-stream state, a fraction of the size)
@@ -90,10 +100,25 @@ class Policy:
         generator = None
         if rng is not None and message_failure > 0.0:
             generator = torch.Generator(self.device).manual_seed(int(rng.integers(2**63)))
+        try:
+            logits = self._logits(obs, adj, rounds, message_failure, neighbor_limit, generator)
+        except Exception as error:
+            # What a failed torch.compile raises at the first call (BackendCompilerFailed,
+            # InductorError: e.g. no working C++ compiler) comes from these two packages.
+            if not self.compiled or not type(error).__module__.startswith(("torch._dynamo", "torch._inductor")):
+                raise
+            warnings.warn(f"torch.compile failed, the policy runs uncompiled ({type(error).__name__})")
+            eager = LCMAPF(self.model.config).to(self.device).eval()
+            eager.load_state_dict(self.model.state_dict())
+            self.model, self.compiled = eager, False
+            logits = self._logits(obs, adj, rounds, message_failure, neighbor_limit, generator)
+        return torch.softmax(logits.double(), dim=1).cpu().numpy()
+
+    def _logits(self, obs: torch.Tensor, adj: torch.Tensor, rounds: int | None, message_failure: float,
+                neighbor_limit: int | None, generator: torch.Generator | None) -> torch.Tensor:
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
             latents = torch.cat([self.model.encoder(chunk.long()) for chunk in obs.split(ENCODER_CHUNK_ROWS)])
-            logits = self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[-1]
-        return torch.softmax(logits.double(), dim=1).cpu().numpy()
+            return self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[-1]
 
 
 def choose_actions(probabilities: np.ndarray, rng: np.random.Generator | None, argmax: bool) -> np.ndarray:
@@ -127,9 +152,9 @@ class PolicyEpisode:
 
 
 @lru_cache(maxsize=4)
-def load_checkpoint(path: str, device: str = "cpu") -> Policy:
+def load_checkpoint(path: str, device: str = "cpu", compile: bool = False) -> Policy:
     """The `Policy` of a checkpoint (kept: every variant of a sweep shares it)."""
-    return Policy.load(path, device=device)
+    return Policy.load(path, device=device, compile=compile)
 
 
 class ModelPolicy:
@@ -196,7 +221,7 @@ class ModelPolicy:
 
 def build_model_policy(spec: PolicySpec) -> ModelPolicy:
     """The `PolicySpec.model_builder` of `training evaluate`: the spec's checkpoint and options."""
-    return ModelPolicy(load_checkpoint(spec.checkpoint, spec.device), comm_rounds=spec.comm_rounds,
+    return ModelPolicy(load_checkpoint(spec.checkpoint, spec.device, spec.compile), comm_rounds=spec.comm_rounds,
                        message_failure=spec.message_failure, neighbor_limit=spec.neighbor_limit,
                        shield=spec.shield, sample=spec.sample)
 

@@ -80,6 +80,9 @@ def test_bad_model_values(capsys, benchmark_dir: Path, tmp_path: Path) -> None:
     _fails(capsys, base + ["--message-failure", "0,1.5"], "--message-failure: must be in [0, 1], got 1.5")
     _fails(capsys, base + ["--neighbor-limit", "14"], "--neighbor-limit: must be at most 13, got 14")
     _fails(capsys, base + ["--comm-rounds", "-1"], "--comm-rounds: must be at least 0, got -1")
+    _fails(capsys, base + ["--compile", "sometimes"], "--compile: expected true, false or auto, got 'sometimes'")
+    _fails(capsys, ["--policy", "greedy", "--benchmark", str(benchmark_dir), "--compile", "true"],
+           "--compile: applies to the model policy only")
 
 
 def test_bad_config_file(capsys, benchmark_dir: Path, tmp_path: Path) -> None:

@@ -85,3 +85,12 @@ def test_the_shield_turns_greedy_into_pibt() -> None:
         assert shielded["SoC"] <= 2 * 6 + 6  # 6 each on a free row; the side step costs a few more
     with pytest.raises(ValueError, match="unknown shield"):
         GreedyPolicy(shield="lacam")
+
+
+def test_compile_auto_compiles_from_enough_episodes_per_worker() -> None:
+    from evaluation.variants import COMPILE_FROM_EPISODES, compile_setting, should_compile
+
+    assert compile_setting("AUTO") == "auto" and compile_setting("false") is False and compile_setting(True) is True
+    assert should_compile("auto", COMPILE_FROM_EPISODES * 2, workers=2)
+    assert not should_compile("auto", COMPILE_FROM_EPISODES * 2 - 1, workers=2)
+    assert should_compile(True, 1, workers=8) and not should_compile(False, 10**6, workers=1)

@@ -57,7 +57,7 @@ def relabelled(root: Path, schema_version: int, settings: RelabelSettings, confi
 
 
 def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkeypatch, tmp_path):
-    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample: WaitingPolicy())
+    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample, compile: WaitingPolicy())
     config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=40)
     settings = RelabelSettings("unused.ckpt", "0" * 64, every=3, horizon=2)
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
@@ -173,7 +173,7 @@ class BlockedPolicy(WaitingPolicy):
 
 
 def test_stuck_ends_the_policys_turn_when_an_agent_off_its_goal_has_not_moved(monkeypatch):
-    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample: BlockedPolicy())
+    monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample, compile: BlockedPolicy())
     config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=30)
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
     steps = {}
