@@ -1,9 +1,9 @@
 # The CPU recipe of docs/RESULTS.md (section 6): expert data on the three training map types,
-# the 88 k-parameter quick model, then three DAgger rounds, each relabelling the current
+# the 88 k-parameter quick model, then six DAgger rounds, each relabelling the current
 # policy's closed-loop states at 16-32 agents and fine-tuning on them alone (an aggregate with
 # the expert data drowns the relabelled states: 0.2 M rows beside 1.5 M), each round's
 # checkpoint picked on generated held-out random and mazes maps at 24 agents.
-#   pipeline dagger --config configs/dagger/cpu-recipe.yaml --workers 2 --threads 2
+#   pipeline dagger --config configs/dagger/cpu-recipe.yaml --workers 2 --threads 2   # ~1 h 50 min
 name: cpu-recipe
 out: runs/dagger/cpu-recipe
 seed: 0
@@ -14,7 +14,7 @@ train:
   config: configs/train/quick.yaml
   set: ["validation.every_n_steps=0", "optim.warmup_steps=100"]
   steps: 2000
-rounds: 3
+rounds: 6
 round:
   mode: fine_tune
   steps: 1200
