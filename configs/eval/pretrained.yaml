@@ -1,7 +1,7 @@
 # docs/RESULTS.md section 6: a policy on the in-distribution suites of issue 15's protocol:
 # random and mazes at 8-64 agents on the first 64 maps each, decentralised, no shield, sampling
 # (the field's default; --argmax beside it), the published baselines beside it in the summary:
-# 768 episodes, 54 min with 2 workers on 2 cores.
+# 768 episodes, 16 min with 2 workers on 2 quiet cores (the network compiled: --compile auto).
 #   training evaluate --checkpoint pretrained --config configs/eval/pretrained.yaml --workers 2
 #   training evaluate --checkpoint pretrained --config configs/eval/pretrained.yaml --workers 2 \
 #       --suite warehouse --agents 32,64,96,128,160,192 --max-instances 32 --out outputs/eval/pretrained-warehouse
