@@ -10,6 +10,7 @@ lacam3 at 1 s: sum of loss ~1030 over a lower bound of 934, a ratio of ~1.10).
 
     python bench/pipeline.py                      # the default dataset (4096 samples, 10000 iterations); 1 and 2 workers
     python bench/pipeline.py --budgets 3000,10000,1s --samples 3072
+    python bench/pipeline.py --config configs/generate/lcmapf.yaml --budgets 1000,3000,10000 --workers 1   # the LC-MAPF recipe (20% wait cap)
 
 A budget is a number of planner iterations (deterministic) or seconds with an `s`.
 Prints a table and writes bench/results/pipeline.json (machine, date, commit).
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import ray
 
-from pipeline.config import resolve
+from pipeline.config import load_config
 from pipeline.driver import generate
 from pipeline.stats import stats_by_map_type, total
 from pipeline.validate import prepare
@@ -59,7 +60,8 @@ def one_run(args: argparse.Namespace, budget: str, workers: int, folder: Path) -
         "maps": args.maps, "samples": str(args.samples), "shard_size": str(args.shard_size), **budget_flags(budget),
         "expert": args.expert, "workers": str(workers), "seed": str(args.seed), "out": str(folder / f"{budget}-w{workers}"),
     }  # fmt: skip
-    prepared = prepare(resolve({}, flags))
+    config, _ = load_config(args.config, {name: value for name, value in flags.items() if value is not None})
+    prepared = prepare(config)
     with open(os.devnull, "w") as quiet:
         started = time.perf_counter()
         report = generate(prepared, log=quiet, out=quiet)
@@ -142,8 +144,9 @@ def main() -> None:
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--shard-size", type=int, default=512)
-    parser.add_argument("--maps", default="mazes,random,house")
-    parser.add_argument("--expert", default="lacam*")
+    parser.add_argument("--config", help="a generate config whose other settings apply (default: generate's defaults)")
+    parser.add_argument("--maps", help="map types (default: the config's, else mazes,random,house)")
+    parser.add_argument("--expert", help="expert mode (default: the config's, else lacam*)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     budgets = args.budgets.split(",")

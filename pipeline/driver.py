@@ -44,6 +44,7 @@ from storage.verify import plural
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # failed: shards failed or fail their checks
 CHECK_BATCH = 16  # at most this many shards checked per Ray task
 CANCEL_WAIT_S = 10.0  # how long an interrupt waits for the cancelled tasks' workers to end
+RELABEL_SAMPLES_PER_EPISODE = 11  # what a relabelled episode writes (the CPU recipe's rounds: 8,536 samples / 800)
 
 
 @dataclass
@@ -150,6 +151,13 @@ class _Run:
         verified.samples_checked = sum(e["samples"] for e in self.entries.values())
         self.report.verified = verified
 
+    def _episodes_left(self) -> int:
+        """About how many episodes a relabelling run still plays: its instances (or, sized in
+        samples, RELABEL_SAMPLES_PER_EPISODE samples each) times the share of shards to make."""
+        config = self.config
+        episodes = config.instances if config.instances is not None else config.samples // RELABEL_SAMPLES_PER_EPISODE
+        return episodes * len(self.pending) // max(len(self.prepared.shards), 1)
+
     def execute(self) -> None:
         """Keep up to `capacity` shard tasks in flight until all are done or failed."""
         config = self.config
@@ -159,8 +167,7 @@ class _Run:
         hashes = ray.put(self.prepared.benchmark_hashes)
         relabel = self.prepared.relabel
         if relabel is not None:  # compile the policy where each worker plays enough episodes
-            episodes = len(self.pending) * config.shard_instances
-            relabel = dataclasses.replace(relabel, compile=should_compile("auto", episodes, self.capacity))
+            relabel = dataclasses.replace(relabel, compile=should_compile("auto", self._episodes_left(), self.capacity))
         queue = list(reversed(self.pending))
         in_flight: dict[ray.ObjectRef, tuple[ShardSpec, float]] = {}
         try:

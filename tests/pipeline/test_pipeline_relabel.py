@@ -188,3 +188,21 @@ def test_stuck_ends_the_policys_turn_when_an_agent_off_its_goal_has_not_moved(mo
     assert steps[2][:2] == [2, 5]
     assert RelabelSettings("x", "0", stuck=2).content()["stuck"] == 2
     assert "stuck" not in RelabelSettings("x", "0").content()  # configs made before the option stay valid
+
+
+def test_relabel_workers_compile_the_policy_from_enough_episodes_each():
+    from types import SimpleNamespace
+
+    from evaluation.variants import COMPILE_FROM_EPISODES, should_compile
+    from pipeline.driver import RELABEL_SAMPLES_PER_EPISODE, _Run
+
+    def left(instances, samples, pending, shards):
+        run = SimpleNamespace(config=SimpleNamespace(instances=instances, samples=samples),
+                              pending=[None] * pending, prepared=SimpleNamespace(shards=[None] * shards))
+        return _Run._episodes_left(run)
+
+    assert left(800, None, pending=40, shards=40) == 800
+    assert left(800, None, pending=10, shards=40) == 200  # a resumed run plays what is left
+    assert left(None, 4096, pending=8, shards=8) == 4096 // RELABEL_SAMPLES_PER_EPISODE
+    assert should_compile("auto", left(800, None, 40, 40), workers=2)  # the CPU recipe's rounds
+    assert not should_compile("auto", left(2 * COMPILE_FROM_EPISODES - 1, None, 4, 4), workers=2)
