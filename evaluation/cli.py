@@ -117,7 +117,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sampling.add_argument("--argmax", dest="sample", action="store_const", const=False, help="most likely action (default)")
     model.add_argument("--device", help="torch device for the model (default cpu)")
     model.add_argument("--compile", help="true, false or auto (default): torch.compile the network; auto when each "
-                                         "worker plays at least 16 model episodes (a warm-up of seconds, then ~1.8x "
+                                         "worker plays at least 16 model episodes (a warm-up of seconds, then ~1.6x "
                                          "faster steps on CPU)")
     run = parser.add_argument_group("running")
     run.add_argument("--seed", help="base seed of every episode (default 0)")

@@ -11,11 +11,11 @@ from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolic
 from evaluation.episode import EvalPolicy
 
 POLICY_KINDS = ("model", "expert", "greedy", "random")
-# Model episodes per worker from which `compile: auto` compiles the network: its warm-up (~10 s
-# a process with torch's cache warm, ~30 s cold) is then repaid by ~1.8x faster steps
-# (docs/benchmarks/rollout.md: a 24-agent, 128-step episode saves ~2 s).
-COMPILE_FROM_EPISODES = 16
 SHIELDED_KINDS = ("model", "greedy")  # the policies whose choices CS-PIBT can resolve
+# Model episodes per worker from which `compile: auto` compiles the network: its warm-up (~10 s
+# a process with torch's cache warm, ~30 s cold) is then repaid by ~1.6x faster steps
+# (docs/benchmarks/rollout.md: a 24-agent held-out episode, 2.46 -> 1.56 CPU-s).
+COMPILE_FROM_EPISODES = 16
 
 
 @dataclass(frozen=True)

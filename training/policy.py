@@ -56,7 +56,7 @@ class Policy:
                  compile: bool = False) -> None:
         """`compile`: `torch.compile` the network for any number of agents (dynamic shapes): the
         first steps of a process take seconds to compile (~10 s with torch's on-disk cache warm,
-        ~30 s cold), then a step runs ~1.8x faster on CPU (docs/benchmarks/rollout.md); worth it
+        ~30 s cold), then a step runs ~1.6x faster on CPU (docs/benchmarks/rollout.md); worth it
         for many episodes. The outputs equal the eager network's to float rounding."""
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
