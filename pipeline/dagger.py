@@ -2,9 +2,10 @@
 
     expert data (generate, or a dataset to reuse)
     -> round 0: fit on it -> pick the checkpoint on generated held-out maps
+       (or: round 0 is a given policy, `init.checkpoint`, scored on the same maps)
     -> round k = 1..R: relabel the states round k-1's policy reaches with the expert
-                       -> fit on the aggregate (or fine-tune on round k's data alone),
-                          starting from round k-1's pick
+                       -> fit on the aggregate (or fine-tune on the newest `round.window`
+                          relabelled datasets), starting from round k-1's pick
                        -> pick the checkpoint on held-out maps
 
 Everything lives under one folder (`out`):
@@ -78,6 +79,9 @@ SCHEMA: dict[str, Setting] = {
     "expert.data": Setting(None, text(optional=True)),
     "expert.config": Setting(None, text(optional=True)),  # None: generate's embedded defaults
     "expert.set": Setting([], _overrides),
+    # A policy to start from (a checkpoint path, or `pretrained`): it is round 0, scored on the
+    # held-out maps, not trained; the expert data is then needed only by `round.mode: aggregate`.
+    "init.checkpoint": Setting(None, text(optional=True)),
     # Every fit: a `training fit` config with overrides; run_dir, name, data, init_from and
     # max_steps are the loop's.
     "train.config": Setting("configs/train/quick.yaml", text()),
@@ -86,6 +90,7 @@ SCHEMA: dict[str, Setting] = {
     "rounds": Setting(2, integer(minimum=0)),
     "round.mode": Setting("aggregate", choice(MODES, what="mode")),  # fit on all data so far, or round k's
     "round.steps": Setting(400, integer(minimum=1)),  # optimizer steps of each later round
+    "round.window": Setting(1, integer(minimum=1)),  # fine_tune: the newest relabelled datasets fitted on
     "round.set": Setting(["optim.lr=1.0e-3", "optim.min_lr=1.0e-4", "optim.warmup_steps=20"], _overrides),
     # Relabelling (`pipeline relabel`): its instances come from a generate config too.
     "relabel.instances": Setting(200, integer(minimum=1)),
@@ -122,7 +127,7 @@ class Plan:
 
     values: Values
     out: Path
-    expert: Any  # pipeline.config.GenerateConfig, or None when expert.data is reused
+    expert: Any  # pipeline.config.GenerateConfig, or None when expert.data is reused or not needed
     relabel: Any  # pipeline.config.GenerateConfig of the relabel instances (out and seed set per round)
     train_config: Path
 
@@ -136,9 +141,17 @@ class Plan:
     def expert_data(self) -> Path:
         return Path(self["expert.data"]) if self["expert.data"] else self.out / "expert"
 
+    @property
+    def needs_expert(self) -> bool:
+        """Round 0 fits on the expert data, and so does every aggregate round."""
+        return self["init.checkpoint"] is None or self["round.mode"] == "aggregate"
+
     def identity(self) -> str:
-        """The hash of every setting that decides the loop's results (not where or how fast)."""
+        """The hash of every setting that decides the loop's results (not where or how fast); the
+        starting policy counts by its content, wherever it lies."""
         content = {k: list(v) if isinstance(v, tuple) else v for k, v in self.values.items() if k not in RUN_SETTINGS}
+        if self["init.checkpoint"] is not None:
+            content["init.checkpoint"] = _file_sha256(_init_checkpoint_path(self.values))
         return hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -149,9 +162,15 @@ def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> 
     values = resolve(SCHEMA, path=path, overrides=overrides,
                      flags={key: (f"--{key}", value) for key, value in flags.items()})
     out = Path(values["out"])
+    if values["init.checkpoint"] is not None:
+        _init_checkpoint_path(values)
+    if values["round.window"] > 1 and values["round.mode"] != "fine_tune":
+        raise values.error("round.window", "applies to round.mode fine_tune (aggregate fits on every dataset)")
     expert = None
     if values["expert.data"]:
         _check_dataset(values, "expert.data")
+    elif values["init.checkpoint"] is not None and values["round.mode"] != "aggregate":
+        pass  # no expert data: round 0 is the given policy and every round fine-tunes
     else:
         expert, _ = _nested(values, "expert.set", lambda: load_generate(
             values["expert.config"], {"out": str(out / "expert"), "workers": values["workers"]},
@@ -183,6 +202,19 @@ def _check_dataset(values: Values, key: str) -> None:
         Manifest.load(values[key])
     except (ManifestError, OSError) as error:
         raise values.error(key, f"not a dataset ({error})") from None
+
+
+def _init_checkpoint_path(values: Values) -> Path:
+    from training.policy import checkpoint_file
+
+    path = checkpoint_file(values["init.checkpoint"])
+    if not path.is_file():
+        raise values.error("init.checkpoint", f"{path}: no such checkpoint")
+    return path
+
+
+def _file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _train_config_path(values: Values) -> Path:
@@ -250,18 +282,26 @@ class Loop:
         """Every round's row (data, steps, held-out success, chosen checkpoint)."""
         plan = self.plan
         self.plan.out.mkdir(parents=True, exist_ok=True)
-        expert = self.stage("expert", self._expert_data)
-        data = [expert["path"]]
+        data = [self.stage("expert", self._expert_data)["path"]] if plan.needs_expert else []
+        relabelled: list[str] = []
         rows, best = [], None
         for k in range(plan["rounds"] + 1):
             if k > 0:
-                relabelled = self.stage(f"round_{k}/relabel", lambda: self._relabel(k, best["checkpoint"]))
-                data = [*data, relabelled["path"]] if plan["round.mode"] == "aggregate" else [relabelled["path"]]
-            fitted = self.stage(f"round_{k}/fit", lambda: self._fit(k, data, best and best["checkpoint"]))
-            picked = self.stage(f"round_{k}/select", lambda: self._select(k, fitted))
+                relabelled.append(self.stage(f"round_{k}/relabel", lambda: self._relabel(k, best["checkpoint"]))["path"])
+                data = [*data, relabelled[-1]] if plan["round.mode"] == "aggregate" else relabelled[-plan["round.window"]:]
+            if k == 0 and plan["init.checkpoint"] is not None:
+                start = str(_init_checkpoint_path(plan.values))
+                fitted = {"steps": 0, "data": []}
+                picked = self.stage("round_0/select", lambda: self._select(k, [(Path(start), 0)], "the given policy"))
+            else:
+                fitted = self.stage(f"round_{k}/fit", lambda: self._fit(k, data, best and best["checkpoint"]))
+                picked = self.stage(f"round_{k}/select", lambda: self._select(
+                    k, _candidates(Path(fitted["version_dir"], "checkpoints"), fitted["steps"]),
+                    fitted["version_dir"]))
             if best is None or picked["success"] >= best["success"] + plan["select.min_gain"]:
                 best = {"checkpoint": picked["checkpoint"], "success": picked["success"], "round": k}
-            rows.append({"round": k, "data": list(data), "agent_rows": _agent_rows(data), "steps": fitted["steps"],
+            rows.append({"round": k, "data": list(fitted["data"]), "agent_rows": _agent_rows(fitted["data"]),
+                         "steps": fitted["steps"],
                          "held_out_success": picked["success"], "round_pick": picked["checkpoint"],
                          "chosen": best["checkpoint"], "chosen_round": best["round"]})
             self._log_round(k, rows[-1], picked)
@@ -321,12 +361,13 @@ class Loop:
             done = fit.target.last_checkpoint
         return {"version_dir": str(done.parent.parent), "steps": config["trainer"]["max_steps"], "data": data}
 
-    def _select(self, k: int, fitted: dict[str, Any]) -> dict[str, Any]:
-        """Each candidate checkpoint's held-out success (kept as it is measured), the best one."""
+    def _select(self, k: int, candidates: list[tuple[Path, int]], source: str) -> dict[str, Any]:
+        """Each candidate checkpoint's held-out success (kept as it is measured), the best one;
+        TensorBoard gets each score in `source` when it is a fit's version folder."""
         plan = self.plan
         scores_path = plan.round_dir(k) / "selection.json"
         scores = json.loads(scores_path.read_text()) if scores_path.is_file() else {}
-        candidates = _candidates(Path(fitted["version_dir"], "checkpoints"), fitted["steps"])
+        scores_path.parent.mkdir(parents=True, exist_ok=True)
         try:
             with _sigterm_interrupts():
                 for checkpoint, step in candidates:
@@ -336,12 +377,13 @@ class Loop:
                         rates = ", ".join(f"{m} {r:.2f}" for m, r in score["by_map_type"].items())
                         print(f"[dagger] round_{k}/select: step {step:,}: {score['mean']:.3f} ({rates})",
                               file=self.log, flush=True)
-                        self._log_candidate(fitted["version_dir"], step, score)
+                        if Path(source).is_dir():
+                            self._log_candidate(source, step, score)
         except KeyboardInterrupt:
             raise Interrupted(f"round {k}'s selection was interrupted ({len(scores)} of {len(candidates)} "
                               "candidates scored)") from None
         if not scores:
-            raise DaggerError(f"round {k}: no checkpoint to choose from in {fitted['version_dir']}")
+            raise DaggerError(f"round {k}: no checkpoint to choose from in {source}")
         best = max(scores, key=lambda c: (scores[c]["mean"], c))  # ties: the later step
         return {"checkpoint": best, "success": scores[best]["mean"], "scores": scores}
 

@@ -40,6 +40,8 @@ def expert_data(tmp_path_factory) -> Path:
     (["--set", 'train.set=["optim.lr=fast"]'], "--set train.set: --set optim.lr: expected a number, got 'fast'"),
     (["--set", "train.config=absent.yaml"], "--set train.config: absent.yaml: no such training config"),
     (["--set", "relabel.stuck=9"], "--set relabel.stuck: must be at most 5, got 9"),
+    (["--set", "init.checkpoint=/nonexistent.ckpt"], "--set init.checkpoint: /nonexistent.ckpt: no such checkpoint"),
+    (["--set", "round.window=2"], "--set round.window: applies to round.mode fine_tune"),
 ])
 def test_bad_settings_are_refused_before_any_work(tmp_path, capsys, flags, message):
     out = tmp_path / "loop"
@@ -96,6 +98,29 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
     err = capsys.readouterr().err
     assert "[dagger] round_1/select: done" in err and "[dagger] round_2/relabel ..." in err
     assert [r["round"] for r in json.loads((out / "dagger.json").read_text())["result"]["rounds"]] == [0, 1, 2]
+
+
+@pytest.mark.heavy
+def test_a_loop_from_a_given_policy_fine_tunes_on_the_newest_relabelled_data(tmp_path, capsys):
+    """init.checkpoint is round 0 (scored, not trained, no expert data); round.window=2 fits
+    each round on its own and the previous round's relabelled data."""
+    out = tmp_path / "loop"
+    argv = ["dagger", "--out", str(out), *TINY, "--set", "init.checkpoint=pretrained", "--set", "round.mode=fine_tune",
+            "--set", "round.window=2", "--set", "rounds=2"]
+    assert run_main(argv) == 0
+    state = json.loads((out / "dagger.json").read_text())
+    assert "expert" not in state["stages"] and "round_0/fit" not in state["stages"]
+    assert not (out / "expert").exists() and not (out / "round_0" / "fit").exists()
+    rounds = state["result"]["rounds"]
+    assert rounds[0]["steps"] == 0 and rounds[0]["data"] == [] and rounds[0]["round_pick"].endswith("lcmapf-cpu.ckpt")
+    relabelled = [str(out / f"round_{k}" / "relabel") for k in (1, 2)]
+    assert rounds[1]["data"] == relabelled[:1] and rounds[2]["data"] == relabelled
+    assert "[dagger] round_0/select: step 0: " in capsys.readouterr().err
+    # the starting policy counts by its content: a copy elsewhere is the same loop
+    copy = tmp_path / "start.ckpt"
+    copy.write_bytes(Path(rounds[0]["round_pick"]).read_bytes())
+    assert run_main([*argv, "--set", f"init.checkpoint={copy}"]) == 0
+    assert "[dagger] round_2/select: done" in capsys.readouterr().err
 
 
 def _check_exported_policy(out: Path, chosen: Path) -> None:
