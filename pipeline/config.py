@@ -69,7 +69,7 @@ class GenerateConfig:
     max_episode_steps: int = checked(128, POSITIVE)  # plans longer than this are dropped
     max_wait_fraction: float | None = checked(None, number(0.0, 1.0, low_open=True, optional=True))  # wait cap
     format: tuple[str, ...] = checked(FORMATS, list_of(choice(FORMATS, what="format"), unique=True))
-    schema: int = checked(1, choice(SCHEMAS, what="storage schema"))  # 1 tokens, 2 plans (~3 B per agent row)
+    schema: int = checked(2, choice(SCHEMAS, what="storage schema"))  # 2 plans (~3 B per agent row), 1 tokens
     shard_size: int = checked(512, POSITIVE)  # samples per shard (with `samples`)
     shard_instances: int = checked(16, POSITIVE)  # kept instances per shard (with `instances`)
     seed: int = checked(0, integer(minimum=0))

@@ -8,8 +8,9 @@
 # docs/benchmarks/pipeline.md): ~820 M agent rows; at this expert budget the pipeline makes
 # ~3,200 agent rows per CPU-second, ~1,000 once the 20 % wait cap has dropped its timesteps, so
 # ~230 core-hours (about 3.6 hours on a 64-core cluster); without the cap ~72 core-hours.
-# On disk: ~5,700 shards of 4,096 samples; ~370 GB in both formats (the uncompressed webdataset
-# tars are ~330 GB of it: zarr alone is ~43 GB), from the default dataset's 65 MiB per 4,096 samples.
+# On disk: ~5,700 shards of 4,096 samples; the uncompressed webdataset tars ~310 GB (415 B per
+# agent row), the zarr shards of schema 2 (plans, the default) ~2.4 GB (3.2 B per row; schema 1's
+# tokens ~57 GB): docs/BENCHMARKS.md, "Paper scale".
 
 maps: [mazes, random, house]
 mix: [0.6, 0.2, 0.2]
