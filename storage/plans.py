@@ -17,14 +17,6 @@ import tokenizer
 from storage import schema
 from storage.schema import StorageError
 
-HISTORY = tokenizer.vocab.HISTORY_LENGTH
-NO_MOVE = -1  # history entry before an agent's first move
-# Tokenize the trajectory up to the last step asked for (one C++ call) when at least this
-# share of those steps is asked for, else step by step. Measured on expert plans of the
-# default mix (docs/benchmarks/storage.md): step by step is faster up to ~90% of the steps
-# (1.8x at a third, the share a 20% wait cap keeps), since the trajectory pays the window
-# searches of every cell visited in between.
-TRAJECTORY_SHARE = 0.9
 MAX_SIDE = int(np.iinfo(np.int16).max)
 
 
@@ -50,13 +42,6 @@ class Plan:
         np.cumsum(deltas, axis=0, out=paths[1:])
         paths[1:] += self.starts
         return paths
-
-    def histories(self, steps: np.ndarray) -> np.ndarray:
-        """int8 [len(steps), N, 5]: each agent's last five moves before each step, oldest
-        first, NO_MOVE before its first move."""
-        padded = np.full((HISTORY + self.steps, self.moves.shape[1]), NO_MOVE, dtype=np.int8)
-        padded[HISTORY:] = self.moves
-        return padded[np.asarray(steps)[:, None] + np.arange(HISTORY)].transpose(0, 2, 1)
 
 
 def checked_plan(obstacles, starts, goals, moves, where: str) -> Plan:
@@ -229,21 +214,10 @@ class PlanTable:
 
 def tokenize(plan: Plan, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tokens [S, N, 256] and adjacency [S, N, 13] at `steps` (any order), byte for byte
-    what tokenizer.Context.tokenize_trajectory gives for the plan's positions."""
-    steps = np.asarray(steps, dtype=np.int64)
-    context = tokenizer.Context(plan.obstacles, plan.goals)
-    if len(steps) == 0:
-        agents = len(plan.goals)
-        return (np.zeros((0, agents, schema.NUM_TOKENS), np.uint8),
-                np.zeros((0, agents, schema.NUM_SLOTS), np.int16))
-    last = int(steps.max())
-    positions = plan.positions()
-    if len(np.unique(steps)) >= TRAJECTORY_SHARE * (last + 1):
-        obs, adj, _ = context.tokenize_trajectory(positions[:last + 2])
-        return obs[steps], adj[steps]
-    histories = plan.histories(steps)
-    pairs = [context.tokenize(positions[t], histories[k]) for k, t in enumerate(steps.tolist())]
-    return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+    what tokenizer.Context.tokenize_trajectory gives for the plan's positions (one C++ call
+    that tokenizes those steps alone)."""
+    obs, adj, _ = tokenizer.Context(plan.obstacles, plan.goals).tokenize_steps(plan.positions(), steps)
+    return obs, adj
 
 
 def check_tokenizer_version(version: object, where: str) -> None:

@@ -97,6 +97,15 @@ class Context:
             _integers(paths, "paths", ("T + 1", "N", "2"), np.int64)
         )
 
+    def tokenize_steps(self, paths, steps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`tokenize_trajectory(paths)` at `steps` only (int [S], each 0 <= t < T, any order):
+        tokens [S, N, 256], adjacency [S, N, 13], actions [S, N], identical to those rows of the
+        whole trajectory's, without tokenizing the steps in between."""
+        return self._native.tokenize_steps(
+            _integers(paths, "paths", ("T + 1", "N", "2"), np.int64),
+            _integers(steps, "steps", ("S",), np.int64),
+        )
+
 
 def tokenize(grid, positions, goals, history) -> tuple[np.ndarray, np.ndarray]:
     """Tokens uint8 [N, 256] and adjacency int16 [N, 13] of every agent at one step.

@@ -62,6 +62,32 @@ def test_adjacency_invariants_on_random_walks(seed):
         check_invariants(obstacles, paths[t], goals, tokens[t], adjacency[t])
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_steps_alone_match_the_whole_trajectory(seed):
+    """tokenize_steps at any subset of steps (shuffled, repeated, the first and the last) on a
+    fresh context gives the rows of the whole trajectory: histories from the moves before each
+    step, window searches of the skipped steps not needed."""
+    rng = np.random.default_rng(200 + seed)
+    obstacles = random_map(rng, int(rng.integers(8, 40)), int(rng.integers(8, 40)), float(rng.uniform(0, 0.35)))
+    starts, goals, _ = random_state(rng, obstacles, int(rng.integers(1, 80)))
+    paths = random_walk(rng, obstacles, starts, steps=int(rng.integers(1, 12)))
+    steps = len(paths) - 1
+    whole = tokenizer.Context(obstacles, goals).tokenize_trajectory(paths)
+    asked = np.concatenate([rng.choice(steps, size=int(rng.integers(1, steps + 1))), [0, steps - 1, 0]])
+    for expected, got in zip(whole, tokenizer.Context(obstacles, goals).tokenize_steps(paths, asked)):
+        np.testing.assert_array_equal(got, expected[asked])
+
+
+def test_steps_outside_the_plan_are_refused():
+    obstacles = np.zeros((4, 4), dtype=bool)
+    paths = np.array([[[0, 0]], [[0, 1]]])
+    context = tokenizer.Context(obstacles, np.array([[3, 3]]))
+    with pytest.raises(ValueError, match=r"steps\[1\] = 1 is not a step of the plan \(0..0\)"):
+        context.tokenize_steps(paths, [0, 1])
+    with pytest.raises(ValueError, match="steps must be an integer array"):
+        context.tokenize_steps(paths, [[0]])
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_dense_and_compact_stores_agree_on_larger_maps(seed):
     rng = np.random.default_rng(100 + seed)

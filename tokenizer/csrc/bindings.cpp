@@ -18,6 +18,7 @@ using namespace tokenizer;
 namespace {
 
 using HistoryArray = nb::ndarray<const int8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using StepsArray = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 
 // An output buffer that becomes a numpy array owning it (freed if an exception comes first).
 template <class T>
@@ -59,6 +60,13 @@ void check_shape(const char* what, size_t rows, size_t columns, size_t expected_
                                 std::to_string(expected_columns) + "]");
 }
 
+void check_paths(const Context& c, const mapf::bind::PathsArray& paths) {
+  if (paths.shape(0) < 1 || paths.shape(1) != static_cast<size_t>(c.num_agents()) || paths.shape(2) != 2)
+    throw std::invalid_argument("paths has shape [" + std::to_string(paths.shape(0)) + ", " +
+                                std::to_string(paths.shape(1)) + ", " + std::to_string(paths.shape(2)) +
+                                "], expected [T + 1, " + std::to_string(c.num_agents()) + ", 2]");
+}
+
 }  // namespace
 
 NB_MODULE(_native, m) {
@@ -98,12 +106,7 @@ NB_MODULE(_native, m) {
       .def(
           "tokenize_trajectory",
           [](Context& c, const mapf::bind::PathsArray& paths) {
-            if (paths.shape(0) < 1 || paths.shape(1) != static_cast<size_t>(c.num_agents()) ||
-                paths.shape(2) != 2)
-              throw std::invalid_argument(
-                  "paths has shape [" + std::to_string(paths.shape(0)) + ", " +
-                  std::to_string(paths.shape(1)) + ", " + std::to_string(paths.shape(2)) +
-                  "], expected [T + 1, " + std::to_string(c.num_agents()) + ", 2]");
+            check_paths(c, paths);
             const size_t steps = paths.shape(0) - 1, n = c.num_agents();
             OutputArray<uint8_t> tokens({steps, n, kNumTokens});
             OutputArray<int16_t> adjacency({steps, n, kNumSlots});
@@ -112,7 +115,20 @@ NB_MODULE(_native, m) {
                                   adjacency.data(), actions.data());
             return nb::make_tuple(tokens.to_numpy(), adjacency.to_numpy(), actions.to_numpy());
           },
-          nb::arg("paths"));
+          nb::arg("paths"))
+      .def(
+          "tokenize_steps",
+          [](Context& c, const mapf::bind::PathsArray& paths, const StepsArray& steps) {
+            check_paths(c, paths);
+            const size_t count = steps.shape(0), n = c.num_agents();
+            OutputArray<uint8_t> tokens({count, n, kNumTokens});
+            OutputArray<int16_t> adjacency({count, n, kNumSlots});
+            OutputArray<uint8_t> actions({count, n});
+            c.tokenize_steps(paths.data(), static_cast<int>(paths.shape(0) - 1), steps.data(),
+                             static_cast<int>(count), tokens.data(), adjacency.data(), actions.data());
+            return nb::make_tuple(tokens.to_numpy(), adjacency.to_numpy(), actions.to_numpy());
+          },
+          nb::arg("paths"), nb::arg("steps"));
 
   m.def(
       "_window_distances",

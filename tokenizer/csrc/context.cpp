@@ -289,4 +289,24 @@ void Context::tokenize_trajectory(const int64_t* paths, int steps, uint8_t* toke
   }
 }
 
+void Context::tokenize_steps(const int64_t* paths, int total, const int64_t* steps, int count,
+                             uint8_t* tokens, int16_t* adjacency, uint8_t* actions) {
+  const size_t n = goals_.size(), stride = 2 * n;
+  std::vector<int8_t> history(n * kHistoryLength), move(n);
+  for (int i = 0; i < count; ++i) {
+    const int64_t t = steps[i];
+    if (t < 0 || t >= total)
+      throw std::invalid_argument("steps[" + std::to_string(i) + "] = " + std::to_string(t) +
+                                  " is not a step of the plan (0.." + std::to_string(total - 1) + ")");
+    for (int k = 0; k < kHistoryLength; ++k) {  // entry k: the move from t - 5 + k on
+      const int64_t from = t - kHistoryLength + k;
+      if (from >= 0) mapf::moves_between(paths + from * stride, paths + (from + 1) * stride, n, move.data(), from);
+      for (size_t a = 0; a < n; ++a) history[a * kHistoryLength + k] = from < 0 ? int8_t{-1} : move[a];
+    }
+    step(paths + t * stride, history.data(), tokens + i * n * kNumTokens, adjacency + i * n * kNumSlots,
+         "paths[" + std::to_string(t) + "]");
+    mapf::moves_between(paths + t * stride, paths + (t + 1) * stride, n, actions + i * n, t);
+  }
+}
+
 }  // namespace tokenizer

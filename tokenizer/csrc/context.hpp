@@ -54,6 +54,12 @@ class Context {
   void tokenize_trajectory(const int64_t* paths, int steps, uint8_t* tokens,
                            int16_t* adjacency, uint8_t* actions);
 
+  // What tokenize_trajectory writes at `count` of the plan's `total` steps (`steps`: any order,
+  // repeats allowed), each from its own positions and the five moves before it, without the
+  // steps in between (their window searches). Writes count x N x {256, 13, 1}.
+  void tokenize_steps(const int64_t* paths, int total, const int64_t* steps, int count,
+                      uint8_t* tokens, int16_t* adjacency, uint8_t* actions);
+
  private:
   // One timestep; `what` names the positions in error messages ("positions", "paths[4]").
   void step(const int64_t* positions, const int8_t* history, uint8_t* tokens,
