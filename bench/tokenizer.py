@@ -4,7 +4,8 @@
 
 Cases (issue 4): 21x21 maps with 20% obstacles and 64 agents -- per-step calls on a warm
 context, the trajectory call on a warm and on a fresh context (what the pipeline does once
-per instance), and the one-off `tokenize()`; and 256x256 maps (20% obstacles) with 1,000 and
+per instance), the steps call on a fresh context for one step in five (what a schema v2 read
+does: a plan's kept steps, the rest unvisited), and the one-off `tokenize()`; and 256x256 maps (20% obstacles) with 1,000 and
 5,000 agents -- per-step time on a warm context, the first step (which builds the goal
 tables) and the memory the tables take. Agents walk at random (collision-free), so the
 windows and neighbour sets change every step as they would along a plan.
@@ -87,6 +88,7 @@ def small_maps(rng: np.random.Generator, instances: int, steps: int, repeats: in
         paths = random_walk(rng, grid, starts, steps)
         cases.append((grid, goals, paths, histories(paths)))
     observations = instances * steps * 64
+    kept = np.arange(0, steps, 5)
 
     def warm_contexts(store: str) -> list:
         contexts = [tokenizer.Context(grid, goals, goal_tables=store) for grid, goals, _, _ in cases]
@@ -110,6 +112,10 @@ def small_maps(rng: np.random.Generator, instances: int, steps: int, repeats: in
         for grid, goals, paths, _ in cases:
             tokenizer.Context(grid, goals).tokenize_trajectory(paths)
 
+    def steps_fresh():
+        for grid, goals, paths, _ in cases:
+            tokenizer.Context(grid, goals).tokenize_steps(paths, kept)
+
     def one_off():
         for grid, goals, paths, history in cases[:4]:
             for t in range(steps):
@@ -121,6 +127,7 @@ def small_maps(rng: np.random.Generator, instances: int, steps: int, repeats: in
         ("trajectory call, warm context", lambda: trajectory_warm(warm), observations),
         ("trajectory call, warm context, compact tables", lambda: trajectory_warm(warm_compact), observations),
         ("trajectory call, fresh context per instance", trajectory_fresh, observations),
+        ("steps call, 1 step in 5, fresh context (v2 reads)", steps_fresh, len(cases) * len(kept) * 64),
         ("one-off tokenize() per step", one_off, 4 * steps * 64),
     ]:
         seconds = best_seconds(run, repeats)
@@ -174,9 +181,9 @@ def main() -> None:
 
     print(f"machine: {benchlib.machine_text(info)}, {info['date']}, commit {revision}, "
           f"load average {info['load_average_1min']:.1f}")
-    print(f"{'case':<62} {'obs/s':>11} {'x MAPF-GPT':>11}")
+    print(f"{'case':<70} {'obs/s':>11} {'x MAPF-GPT':>11}")
     for row in small:
-        print(f"{row['case']:<62} {row['obs_per_s']:>11,.0f} {row['mapf_gpt_ratio']:>11.0f}")
+        print(f"{row['case']:<70} {row['obs_per_s']:>11,.0f} {row['mapf_gpt_ratio']:>11.0f}")
     print(f"\n{'case':<50} {'ms/step':>8} {'best':>6} {'first ms':>9} {'goal MiB':>9} {'window MiB':>11}")
     for row in large:
         print(f"{row['case']:<50} {row['ms_per_step_median']:>8.2f} {row['ms_per_step_best']:>6.2f} "

@@ -104,6 +104,17 @@ def test_a_larger_map_matches_the_reference():
     assert_matches_reference(obstacles, positions, goals, history)
 
 
+@pytest.mark.parametrize("width", [33, 63, 64, 65])
+def test_maps_either_side_of_the_bit_parallel_search_width_match_the_reference(width):
+    # Up to 64 columns the window distances come from mapf::BitGrid, above from the patch and
+    # queue searches; walls make windows that need the whole map, pockets other components.
+    rng = np.random.default_rng(width)
+    obstacles = random_map(rng, 12, width, 0.3)
+    obstacles[2:10, width // 2] = True
+    positions, goals, history = random_state(rng, obstacles, 40)
+    assert_matches_reference(obstacles, positions, goals, history)
+
+
 def test_a_mapf_grid_is_accepted_like_its_obstacle_array():
     rng = np.random.default_rng(5)
     obstacles = draw_map(rng)

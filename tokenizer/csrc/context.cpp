@@ -23,6 +23,7 @@ Context::Context(std::shared_ptr<const mapf::Grid> grid, std::vector<Cell> goals
       window_distances_(*grid_, moves_, component_),
       search_(*grid_),
       occupant_(grid_->size(), -1) {
+  if (mapf::BitGrid::fits(*grid_)) occupied_.assign(grid_->height(), 0);
   if (goals_.size() > static_cast<size_t>(INT16_MAX))
     throw std::invalid_argument("at most 32767 agents (adjacency holds int16 indices), got " +
                                 std::to_string(goals_.size()));
@@ -78,11 +79,14 @@ void Context::place_agents(const int64_t* positions, const std::string& what) {
     }
     occupant_[c] = a;
     positions_[a] = c;
+    if (!occupied_.empty()) occupied_[row] |= uint64_t{1} << col;
   }
 }
 
 void Context::clear_agents(int count) {
   for (int a = 0; a < count; ++a) occupant_[positions_[a]] = -1;
+  if (!occupied_.empty())
+    for (int a = 0; a < count; ++a) occupied_[grid_->row(positions_[a])] = 0;
 }
 
 bool Context::closer(int agent, Cell from, Cell to) {
@@ -200,14 +204,21 @@ void Context::find_neighbours(int agent, const int32_t* apart) {
   const Cell p = positions_[agent];
   const int height = grid_->height(), width = grid_->width();
   const int prow = grid_->row(p), pcol = grid_->col(p);
-  for (int row = std::max(prow - kWindowRadius, 0); row <= std::min(prow + kWindowRadius, height - 1); ++row) {
-    for (int col = std::max(pcol - kWindowRadius, 0); col <= std::min(pcol + kWindowRadius, width - 1); ++col) {
-      const int32_t other = occupant_[row * width + col];
-      const int32_t d = apart[window_index(row - prow, col - pcol)];
-      if (other >= 0 && other != agent && d != WindowDistances::kUnreachable)
-        neighbours_.emplace_back(d, other);
-    }
+  const int first_row = std::max(prow - kWindowRadius, 0), last_row = std::min(prow + kWindowRadius, height - 1);
+  const int first_col = std::max(pcol - kWindowRadius, 0), last_col = std::min(pcol + kWindowRadius, width - 1);
+  auto consider = [&](int row, int col) {
+    const int32_t other = occupant_[row * width + col];
+    const int32_t d = apart[window_index(row - prow, col - pcol)];
+    if (other >= 0 && other != agent && d != WindowDistances::kUnreachable) neighbours_.emplace_back(d, other);
+  };
+  if (!occupied_.empty()) {  // only the occupied cells of each window row
+    const uint64_t columns = mapf::BitGrid::columns(first_col, last_col);
+    for (int row = first_row; row <= last_row; ++row)
+      for (uint64_t bits = occupied_[row] & columns; bits != 0; bits &= bits - 1) consider(row, __builtin_ctzll(bits));
+    return;
   }
+  for (int row = first_row; row <= last_row; ++row)
+    for (int col = first_col; col <= last_col; ++col) consider(row, col);
 }
 
 void Context::write_slots(int agent, uint8_t* tokens, int16_t* adjacency) {

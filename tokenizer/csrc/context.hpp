@@ -18,6 +18,7 @@
 #include "breadth_first_search.hpp"
 #include "goal_tables.hpp"
 #include "local_patch.hpp"
+#include "mapf/bit_grid.hpp"
 #include "mapf/distance_table.hpp"
 #include "mapf/grid.hpp"
 #include "mapf/moves.hpp"
@@ -98,6 +99,7 @@ class Context {
   std::vector<mapf::Cell> positions_;
   std::vector<int32_t> order_;      // agents in the order they are observed
   std::vector<int32_t> occupant_;   // per cell: the agent standing there, or -1
+  std::vector<uint64_t> occupied_;  // maps up to 64 columns: per row, a bit per occupied cell
   std::vector<int32_t> potential_;  // compact store: d(cell, goal) - d(position, goal)
   std::array<int32_t, kWindowCells> window_potential_;  // the same, of one window
   std::vector<int> far_;  // window cells too far from the centre to read directly
