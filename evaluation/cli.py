@@ -73,6 +73,7 @@ SCHEMA: dict[str, config.Setting] = {
     "neighbor_limit": config.Setting((None,), config.list_of(_count_or_all(1, NUM_SLOTS))),
     "shield": config.Setting(None, config.choice(SHIELDS, what="shield", optional=True)),
     "sample": config.Setting(False, config.boolean()),
+    "temperature": config.Setting((1.0,), config.list_of(config.number(0.0, low_open=True))),
     "compile": config.Setting("auto", compile_setting),
     "seed": config.Setting(0, config.integer(minimum=0)),
     "workers": config.Setting(1, config.integer(minimum=1)),
@@ -87,7 +88,7 @@ SCHEMA: dict[str, config.Setting] = {
     "animate": config.Setting(None, config.text(optional=True)),
     "plots": config.Setting(True, config.boolean()),
 }
-MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample", "compile")
+MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample", "temperature", "compile")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -115,6 +116,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sampling = model.add_mutually_exclusive_group()
     sampling.add_argument("--sample", dest="sample", action="store_const", const=True, help="sample actions")
     sampling.add_argument("--argmax", dest="sample", action="store_const", const=False, help="most likely action (default)")
+    model.add_argument("--temperature", help="with --sample: draw from the probabilities to the power 1/T, "
+                                             "renormalised (T < 1 sharpens towards argmax; default 1)")
     model.add_argument("--device", help="torch device for the model (default cpu)")
     model.add_argument("--compile", help="true, false or auto (default): torch.compile the network; auto when each "
                                          "worker plays at least 16 model episodes (a warm-up of seconds, then ~1.6x "
@@ -171,12 +174,15 @@ def _model_variants(s: config.Values, expert: dict[str, Any], model: ModelSuppor
         raise EvaluationInputError("--policy model needs --checkpoint")
     if model is None:
         raise EvaluationInputError("--policy model needs the trainer: run `training evaluate`")
+    if not s["sample"] and any(t != 1.0 for t in s["temperature"]):
+        raise s.error("temperature", "applies to sampled actions only (add --sample)")
     checkpoint = model.checkpoint_file(s["checkpoint"]).resolve()
     variants = [
         PolicySpec(kind="model", checkpoint=str(checkpoint), device=s["device"],
                    comm_rounds=r, message_failure=p, neighbor_limit=k, shield=s["shield"],
-                   sample=bool(s["sample"]), model_builder=model.build, **expert)
-        for r, p, k in itertools.product(s["comm_rounds"], s["message_failure"], s["neighbor_limit"])
+                   sample=bool(s["sample"]), temperature=t, model_builder=model.build, **expert)
+        for r, p, k, t in itertools.product(s["comm_rounds"], s["message_failure"], s["neighbor_limit"],
+                                            s["temperature"])
     ]
     _check_checkpoint(variants[0])
     return variants

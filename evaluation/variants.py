@@ -30,6 +30,7 @@ class PolicySpec:
     neighbor_limit: int | None = None  # None: all 13 slots
     shield: str | None = None  # "cs-pibt" or None
     sample: bool = False  # sample actions from the policy's distribution instead of argmax
+    temperature: float = 1.0  # sampled: from probabilities ** (1 / T), renormalised
     compile: bool = False  # torch.compile the network (same actions up to float rounding, faster)
     expert_time_limit: float = 1.0
     expert_mode: str = "lacam*"
@@ -51,8 +52,15 @@ class PolicySpec:
             "message_failure": self.message_failure,
             "neighbor_limit": self.neighbor_limit,
             "shield": self.shield,
-            "sampling": "sample" if self.sample else "argmax",
+            "sampling": sampling_name(self.sample, self.temperature),
         }
+
+
+def sampling_name(sample: bool, temperature: float) -> str:
+    """The `sampling` field of a results row: argmax, sample, or sample T=<temperature>."""
+    if not sample:
+        return "argmax"
+    return "sample" if temperature == 1.0 else f"sample T={temperature:g}"
 
 
 def should_compile(setting: bool | str, episodes: int, workers: int) -> bool:

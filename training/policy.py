@@ -121,6 +121,16 @@ class Policy:
             return self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[-1]
 
 
+def tempered(probabilities: np.ndarray, temperature: float) -> np.ndarray:
+    """Probabilities to the power 1 / temperature, renormalised per row (computed in log space,
+    so a low temperature cannot underflow a whole row)."""
+    if temperature == 1.0:
+        return probabilities
+    logits = np.log(np.maximum(probabilities, 1e-300)) / temperature
+    weights = np.exp(logits - logits.max(axis=1, keepdims=True))
+    return weights / weights.sum(axis=1, keepdims=True)
+
+
 def choose_actions(probabilities: np.ndarray, rng: np.random.Generator | None, argmax: bool) -> np.ndarray:
     """Most likely action per agent, or one sampled from each row with `rng`."""
     if argmax:
@@ -161,7 +171,7 @@ class ModelPolicy:
     """A `Policy` played by every agent in closed loop (evaluation's `EvalPolicy` protocol),
     decentralised, with the ablation knobs of the paper: communication rounds R, message
     failure p (a neighbour's message arrives as noise), neighbour limit k, sampling instead of
-    argmax, and the CS-PIBT shield (PIBT with each agent's candidate order given by the
+    argmax (at a temperature), and the CS-PIBT shield (PIBT with each agent's candidate order given by the
     policy's probabilities; a centralised collision resolver, so with it the system is no
     longer strictly decentralised)."""
 
@@ -176,12 +186,16 @@ class ModelPolicy:
         neighbor_limit: int | None = None,
         shield: str | None = None,
         sample: bool = False,
+        temperature: float = 1.0,
     ) -> None:
         check_shield(shield)
+        if not temperature > 0:
+            raise ValueError(f"temperature must be positive, got {temperature}")
         self.policy = policy
         self.options = dict(rounds=comm_rounds, message_failure=message_failure, neighbor_limit=neighbor_limit)
         self.shield = shield
         self.sample = sample
+        self.temperature = temperature
         self._rng = np.random.default_rng(0)
         self._episode: Any = None
         self._distances: Any = None
@@ -203,6 +217,8 @@ class ModelPolicy:
 
     def act(self, positions: np.ndarray, history: np.ndarray) -> np.ndarray:
         probabilities = self.probabilities(positions, history)
+        if self.sample:
+            probabilities = tempered(probabilities, self.temperature)
         if self.shield is None:
             return choose_actions(probabilities, self._rng, argmax=not self.sample)
         return self._shielded(positions, probabilities)
@@ -223,7 +239,7 @@ def build_model_policy(spec: PolicySpec) -> ModelPolicy:
     """The `PolicySpec.model_builder` of `training evaluate`: the spec's checkpoint and options."""
     return ModelPolicy(load_checkpoint(spec.checkpoint, spec.device, spec.compile), comm_rounds=spec.comm_rounds,
                        message_failure=spec.message_failure, neighbor_limit=spec.neighbor_limit,
-                       shield=spec.shield, sample=spec.sample)
+                       shield=spec.shield, sample=spec.sample, temperature=spec.temperature)
 
 
 MODEL_SUPPORT = ModelSupport(build=build_model_policy, checkpoint_file=checkpoint_file)

@@ -81,6 +81,8 @@ def test_bad_model_values(capsys, benchmark_dir: Path, tmp_path: Path) -> None:
     _fails(capsys, base + ["--neighbor-limit", "14"], "--neighbor-limit: must be at most 13, got 14")
     _fails(capsys, base + ["--comm-rounds", "-1"], "--comm-rounds: must be at least 0, got -1")
     _fails(capsys, base + ["--compile", "sometimes"], "--compile: expected true, false or auto, got 'sometimes'")
+    _fails(capsys, base + ["--sample", "--temperature", "0.5,0"], "--temperature: must be")
+    _fails(capsys, base + ["--temperature", "0.5"], "--temperature: applies to sampled actions only (add --sample)")
     _fails(capsys, ["--policy", "greedy", "--benchmark", str(benchmark_dir), "--compile", "true"],
            "--compile: applies to the model policy only")
 

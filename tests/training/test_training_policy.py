@@ -10,7 +10,7 @@ import mapf
 import training.policy
 from training import Policy
 from training.model import LCMAPF
-from training.policy import choose_actions
+from training.policy import ModelPolicy, choose_actions, tempered
 from training_synthetic import tiny_model_config
 
 MOVE_ACTION = {(0, 0): 0, (-1, 0): 1, (1, 0): 2, (0, -1): 3, (0, 1): 4}
@@ -87,6 +87,18 @@ def test_choose_actions_argmax_and_sampling_frequencies():
     assert (draws[:, 1] == 4).all()
     first = choose_actions(probabilities, np.random.default_rng(7), argmax=False)
     np.testing.assert_array_equal(choose_actions(probabilities, np.random.default_rng(7), argmax=False), first)
+
+
+def test_a_temperature_reweights_the_probabilities_and_one_leaves_them():
+    probabilities = np.array([[0.1, 0.2, 0.3, 0.4, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0]])
+    assert tempered(probabilities, 1.0) is probabilities
+    squared = probabilities ** 2 / (probabilities ** 2).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(tempered(probabilities, 0.5), squared, atol=1e-12)
+    np.testing.assert_allclose(tempered(probabilities, 0.01)[0], [0, 0, 0, 1, 0], atol=1e-9)  # -> argmax
+    flatter = tempered(probabilities, 4.0)[0]
+    assert flatter[0] > probabilities[0, 0] and flatter[3] < probabilities[0, 3] and flatter[4] < 1e-12
+    with pytest.raises(ValueError, match="temperature must be positive"):
+        ModelPolicy(None, sample=True, temperature=0.0)
 
 
 def test_loading_a_missing_or_foreign_file_is_a_clear_error(tmp_path):
