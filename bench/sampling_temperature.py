@@ -66,6 +66,9 @@ def main() -> None:
             if result.row is None:
                 raise SystemExit(f"episode {result.index} failed: {result.error}")
             solved.setdefault(keys[result.index], []).append(float(result.row["CSR"]))
+            done = sum(len(v) for v in solved.values())
+            if done % max(1, len(jobs) // 10) == 0 or done == len(jobs):
+                print(f"{done}/{len(jobs)} episodes, {time.perf_counter() - start:.0f} s", flush=True)
     wall = time.perf_counter() - start
 
     info = benchlib.machine()
