@@ -42,7 +42,7 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 from storage import schema
 from storage.manifest import Manifest, load_all
 from storage.schema import StorageError
-from storage.shards import Block, ShardError, ZarrShard, open_shard
+from storage.shards import Block, ShardError, ZarrShard, check_readable, open_shard
 
 STATE_VERSION = 1
 DEFAULT_BLOCK_SAMPLES = 2048
@@ -191,14 +191,16 @@ class ShardStream(IterableDataset):
         self.broken: list[tuple[str, str]] = []
         self.shards: list[dict] = []
         self._shard_roots: list[Path] = []  # the dataset folder of each shard
+        # Only the checks that need no open here (storage.shards.check_readable): a zarr open
+        # costs ~20 ms of CPU, and each consumer opens the shards it reads anyway.
         for root, manifest in zip(self.roots, manifests):
             for entry in manifest.shards_of(split):
                 try:
-                    shard = open_shard(root, entry, format)
+                    check_readable(root, entry, format)
                 except ShardError as error:
                     self._broken(entry["name"], error)
                     continue
-                if shard.num_samples:
+                if entry["samples"]:
                     self.shards.append(entry)
                     self._shard_roots.append(root)
         if not self.shards:

@@ -65,6 +65,21 @@ def present_file(dataset_dir: Path, entry: dict, fmt: str) -> Path:
     return path
 
 
+def check_readable(dataset_dir: Path, entry: dict, fmt: str) -> None:
+    """What can be known of a shard without opening it: `present_file`, and for v2 the
+    tokenizer version its manifest entry records (tokens are rebuilt on read: another
+    version's cannot be)."""
+    path = present_file(dataset_dir, entry, fmt)
+    if entry.get("schema_version") == schema.PLANS_VERSION:
+        from storage import plans  # imports the tokenizer: only for v2 shards
+
+        try:
+            plans.check_tokenizer_version(entry.get("attrs", {}).get("tokenizer_version"),
+                                          f"shard {entry['name']!r} ({path})")
+        except StorageError as error:
+            raise ShardError(str(error)) from None
+
+
 def check_present(manifests: list, fmt: str) -> None:
     """`present_file` for every shard of these datasets (`storage.Manifest`s): a long read, such
     as a training run, fails at its start rather than hours in (contents are `verify`'s job)."""
@@ -133,8 +148,8 @@ class ZarrShard:
 
     @property
     def plans(self) -> PlanTable | None:
-        """v2: the shard's storage.plans.PlanTable, decoded on first use (a stream opens
-        every shard to count it, while each consumer reads only some); None for v1."""
+        """v2: the shard's storage.plans.PlanTable, decoded on first use (opening a shard
+        to check or count it needs none of it); None for v1."""
         if self._plans is None and self.schema_version == schema.PLANS_VERSION:
             from storage import plans
 

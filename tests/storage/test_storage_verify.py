@@ -97,8 +97,9 @@ def test_unknown_shard_schema_version_and_foreign_config_are_named(zarr_root):
     group.attrs["schema_version"] = 9
     plant_zarr(zarr_root, "obs", lambda a: None)
     _assert_found(zarr_root, "schema version 9 is not known")
+    stream = storage.ShardStream(zarr_root, "train")  # opens no shard: the manifest is intact
     with pytest.raises(storage.SchemaVersionError, match=f"{SHARD}.*schema version 9"):
-        storage.ShardStream(zarr_root, "train")
+        list(stream)
 
 
 def test_missing_and_truncated_shards_are_named(tmp_path):
