@@ -27,9 +27,11 @@ Context::Context(std::shared_ptr<const mapf::Grid> grid, std::vector<Cell> goals
   if (goals_.size() > static_cast<size_t>(INT16_MAX))
     throw std::invalid_argument("at most 32767 agents (adjacency holds int16 indices), got " +
                                 std::to_string(goals_.size()));
-  for (size_t a = 0; a < goals_.size(); ++a)
+  for (size_t a = 0; a < goals_.size(); ++a) {
     if (!grid_->free(goals_[a]))
       throw std::invalid_argument("goals[" + std::to_string(a) + "] is an obstacle or off the grid");
+    goal_points_.push_back({grid_->row(goals_[a]), grid_->col(goals_[a])});
+  }
   if (shared != nullptr) {
     if (store != GoalStore::kDense)
       throw std::invalid_argument("a shared DistanceTable needs goal_tables='dense' (or 'auto')");
@@ -57,6 +59,7 @@ size_t Context::goal_table_bytes() const {
 
 void Context::place_agents(const int64_t* positions, const std::string& what) {
   positions_.resize(goals_.size());
+  position_points_.resize(goals_.size());
   for (int a = 0; a < num_agents(); ++a) {
     const int64_t row = positions[2 * a], col = positions[2 * a + 1];
     std::string problem;
@@ -79,6 +82,7 @@ void Context::place_agents(const int64_t* positions, const std::string& what) {
     }
     occupant_[c] = a;
     positions_[a] = c;
+    position_points_[a] = {static_cast<int32_t>(row), static_cast<int32_t>(col)};
     if (!occupied_.empty()) occupied_[row] |= uint64_t{1} << col;
   }
 }
@@ -110,20 +114,25 @@ void Context::prepare_slot_tails(const int8_t* history) {
 
 void Context::window_dense(int agent, uint8_t* tokens) {
   const Dist* distance = dense_->table(agent);
-  const Cell p = positions_[agent];
   const int height = grid_->height(), width = grid_->width();
-  const int prow = grid_->row(p), pcol = grid_->col(p);
-  const Dist centre = distance[p];
+  const auto [prow, pcol] = position_points_[agent];
+  const Dist centre = distance[positions_[agent]];
+  const int first_col = std::max(pcol - kWindowRadius, 0), last_col = std::min(pcol + kWindowRadius, width - 1);
   uint8_t* out = tokens;
   for (int row = prow - kWindowRadius; row <= prow + kWindowRadius; ++row) {
     if (row < 0 || row >= height) {
       out = std::fill_n(out, kWindowSide, kBlocked);
       continue;
     }
-    for (int col = pcol - kWindowRadius; col <= pcol + kWindowRadius; ++col) {
-      const Dist d = col < 0 || col >= width ? mapf::kUnreachable : distance[row * width + col];
-      *out++ = d == mapf::kUnreachable ? kBlocked : cost_token(d - centre);
+    out = std::fill_n(out, first_col - (pcol - kWindowRadius), kBlocked);
+    const Dist* line = distance + static_cast<size_t>(row) * width;
+    for (int col = first_col; col <= last_col; ++col) {
+      // Obstacles fall at random: a mask, not a branch (which the compiler would keep for a
+      // ?:); cost_token is branch-free too.
+      const uint8_t blocked = -static_cast<uint8_t>(line[col] == mapf::kUnreachable);
+      *out++ = (cost_token(line[col] - centre) & ~blocked) | (kBlocked & blocked);
     }
+    out = std::fill_n(out, pcol + kWindowRadius - last_col, kBlocked);
   }
 }
 
@@ -201,15 +210,15 @@ bool Context::fill_from_window(int agent, uint8_t* tokens) {
 }
 
 void Context::find_neighbours(int agent, const int32_t* apart) {
-  const Cell p = positions_[agent];
   const int height = grid_->height(), width = grid_->width();
-  const int prow = grid_->row(p), pcol = grid_->col(p);
+  const auto [prow, pcol] = position_points_[agent];
   const int first_row = std::max(prow - kWindowRadius, 0), last_row = std::min(prow + kWindowRadius, height - 1);
   const int first_col = std::max(pcol - kWindowRadius, 0), last_col = std::min(pcol + kWindowRadius, width - 1);
   auto consider = [&](int row, int col) {
     const int32_t other = occupant_[row * width + col];
     const int32_t d = apart[window_index(row - prow, col - pcol)];
-    if (other >= 0 && other != agent && d != WindowDistances::kUnreachable) neighbours_.emplace_back(d, other);
+    if (other >= 0 && other != agent && d != WindowDistances::kUnreachable)
+      neighbours_.push_back(static_cast<uint64_t>(d) << 32 | static_cast<uint32_t>(other));
   };
   if (!occupied_.empty()) {  // only the occupied cells of each window row
     const uint64_t columns = mapf::BitGrid::columns(first_col, last_col);
@@ -224,16 +233,16 @@ void Context::find_neighbours(int agent, const int32_t* apart) {
 void Context::write_slots(int agent, uint8_t* tokens, int16_t* adjacency) {
   std::sort(neighbours_.begin(), neighbours_.end());  // by (distance, agent index)
   const int count = std::min(static_cast<int>(neighbours_.size()), kNumSlots);
-  const Cell p = positions_[agent];
-  const int prow = grid_->row(p), pcol = grid_->col(p);
+  const auto [prow, pcol] = position_points_[agent];
   uint8_t* slot = tokens + kSlotsBegin;
   for (int j = 0; j < count; ++j, slot += kSlotTokens) {
-    const int other = neighbours_[j].second;
-    const Cell q = positions_[other], goal = goals_[other];
-    slot[0] = offset_token(grid_->row(q) - prow);
-    slot[1] = offset_token(grid_->col(q) - pcol);
-    slot[2] = offset_token(grid_->row(goal) - prow);
-    slot[3] = offset_token(grid_->col(goal) - pcol);
+    const int other = static_cast<uint32_t>(neighbours_[j]);
+    const auto [qrow, qcol] = position_points_[other];
+    const auto [grow, gcol] = goal_points_[other];
+    slot[0] = offset_token(qrow - prow);
+    slot[1] = offset_token(qcol - pcol);
+    slot[2] = offset_token(grow - prow);
+    slot[3] = offset_token(gcol - pcol);
     std::copy(slot_tails_[other].begin(), slot_tails_[other].end(), slot + 4);
     adjacency[j] = static_cast<int16_t>(other);
   }
@@ -261,7 +270,7 @@ void Context::step(const int64_t* positions, const int8_t* history, uint8_t* tok
       window_dense(u, row);
     else
       window_compact(u, apart, row);
-    neighbours_.assign(1, {0, u});
+    neighbours_.assign(1, static_cast<uint64_t>(u));  // the observer itself, distance 0
     find_neighbours(u, apart);
     write_slots(u, row, adjacency + static_cast<size_t>(u) * kNumSlots);
   }

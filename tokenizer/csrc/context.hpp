@@ -80,7 +80,7 @@ class Context {
   // Potentials of the far_ window cells from their known window neighbours; false if some
   // cannot be reached that way.
   bool fill_from_window(int agent, uint8_t* tokens);
-  // Collects (distance, agent) of the reachable agents in the window into neighbours_.
+  // Collects the reachable agents in the window into neighbours_ (see there).
   void find_neighbours(int agent, const int32_t* apart);
   // Fills the 13 slots and the adjacency row from neighbours_ (sorted here).
   void write_slots(int agent, uint8_t* tokens, int16_t* adjacency);
@@ -97,6 +97,7 @@ class Context {
 
   // Per call.
   std::vector<mapf::Cell> positions_;
+  std::vector<std::array<int32_t, 2>> position_points_;  // (row, col) of positions_: no division
   std::vector<int32_t> order_;      // agents in the order they are observed
   std::vector<int32_t> occupant_;   // per cell: the agent standing there, or -1
   std::vector<uint64_t> occupied_;  // maps up to 64 columns: per row, a bit per occupied cell
@@ -104,7 +105,9 @@ class Context {
   std::array<int32_t, kWindowCells> window_potential_;  // the same, of one window
   std::vector<int> far_;  // window cells too far from the centre to read directly
   std::vector<std::array<uint8_t, kSlotTokens - 4>> slot_tails_;
-  std::vector<std::pair<int32_t, int32_t>> neighbours_;  // (distance, agent) of one observer
+  std::vector<std::array<int32_t, 2>> goal_points_;  // (row, col) of goals_
+  // One observer's neighbours as distance << 32 | agent: sorted, by distance then agent index.
+  std::vector<uint64_t> neighbours_;
 };
 
 }  // namespace tokenizer

@@ -2,6 +2,8 @@
 // MAPF-GPT training observation). tokenizer/vocab.py is the Python side of the same table.
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <cstdint>
 
 namespace tokenizer {
@@ -28,11 +30,17 @@ constexpr int kSlotsBegin = kWindowCells;
 constexpr int kHistoryLength = 5;
 constexpr int kNumTokens = 256;  // tokens 251..255 are padding
 
-// A cost-to-go difference: exact within [-20, 20], otherwise only its sign.
+// A cost-to-go difference: exact within [-20, 20], otherwise only its sign. Branch-free (a
+// clamp and a table), since a window's differences go either way at random.
 inline uint8_t cost_token(int difference) {
-  if (difference > kValueLimit) return kFarAbove;
-  if (difference < -kValueLimit) return kFarBelow;
-  return static_cast<uint8_t>(kValueZero + difference);
+  static constexpr auto kTokens = [] {
+    std::array<uint8_t, 2 * kValueLimit + 3> tokens{};  // differences -21..21
+    for (int v = -kValueLimit; v <= kValueLimit; ++v) tokens[v + kValueLimit + 1] = kValueZero + v;
+    tokens.front() = kFarBelow;
+    tokens.back() = kFarAbove;
+    return tokens;
+  }();
+  return kTokens[std::clamp(difference, -kValueLimit - 1, kValueLimit + 1) + kValueLimit + 1];
 }
 
 // A relative coordinate, clamped to [-20, 20].

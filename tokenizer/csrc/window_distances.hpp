@@ -83,7 +83,7 @@ class WindowDistances {
     const uint64_t columns = mapf::BitGrid::columns(std::max(scol - kWindowRadius, 0),
                                                     std::min(scol + kWindowRadius, grid_.width() - 1));
     std::array<uint64_t, kWindowSide> pending;
-    int left = 0;
+    int left = 0;  // window rows with a cell pending (counting rows needs no popcount)
     for (int w = 0; w < kWindowSide; ++w) {
       const int r = srow - kWindowRadius + w;
       pending[w] = bits_->free_row(r) & columns;
@@ -93,7 +93,7 @@ class WindowDistances {
           const int c = __builtin_ctzll(bits);
           if (component_[grid_.cell(r, c)] != component_[source]) pending[w] &= ~(uint64_t{1} << c);
         }
-      left += __builtin_popcountll(pending[w]);
+      left += pending[w] != 0;
     }
     if (left == 0) return;
     bits_->search(source, [&](int distance, int first, int last, const uint64_t* reached) {
@@ -102,7 +102,7 @@ class WindowDistances {
         uint64_t hit = reached[r] & pending[w];
         if (hit == 0) continue;
         pending[w] &= ~hit;
-        left -= __builtin_popcountll(hit);
+        left -= pending[w] == 0;
         for (; hit != 0; hit &= hit - 1)
           row[w * kWindowSide + __builtin_ctzll(hit) - scol + kWindowRadius] = distance;
       }
