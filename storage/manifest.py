@@ -49,14 +49,9 @@ def shard_split(name: str, val_fraction: float) -> str:
 
 
 def load_all(dataset_dirs: list[str | os.PathLike]) -> list["Manifest"]:
-    """The manifests of several dataset folders read as one; ManifestError if their shards'
-    schema versions differ (a stream holds one kind of shard)."""
-    manifests = [Manifest.load(d) for d in dataset_dirs]
-    versions = sorted({m.schema_version for m in manifests})
-    if len(versions) > 1:
-        names = " + ".join(str(d) for d in dataset_dirs)
-        raise ManifestError(f"{names}: the datasets have different schema versions {versions}")
-    return manifests
+    """The manifests of several dataset folders read as one. Their schema versions may differ
+    (a v1 expert dataset and v2 relabel rounds): every version gives the same samples."""
+    return [Manifest.load(d) for d in dataset_dirs]
 
 
 @contextmanager

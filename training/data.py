@@ -65,11 +65,13 @@ def _ignore_stop_signals(worker_id: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def dataset_identity(path: str | Path | list[str]) -> tuple[str, int]:
+def dataset_identity(path: str | Path | list[str]) -> tuple[str, int | list[int]]:
     """The dataset's manifest id (the hash of its generation config; several folders: their
-    ids joined by '+') and shard schema version (which several folders must share)."""
+    ids joined by '+') and shard schema version (several folders of different versions: the
+    list of them, folder by folder)."""
     manifests = load_all(path if isinstance(path, list) else [path])
-    return "+".join(m.config_hash for m in manifests), manifests[0].schema_version
+    versions = [m.schema_version for m in manifests]
+    return "+".join(m.config_hash for m in manifests), versions[0] if len(set(versions)) == 1 else versions
 
 
 class ShardDataModule(L.LightningDataModule):

@@ -26,9 +26,11 @@ def tokenizer_version() -> int | None:
     return int(TOKENIZER_VERSION)
 
 
-def run_metadata(config: dict[str, Any], dataset_id: str | None, schema_version: int | None = None) -> dict[str, Any]:
+def run_metadata(config: dict[str, Any], dataset_id: str | None,
+                 schema_version: int | list[int] | None = None) -> dict[str, Any]:
     """What a checkpoint records of its run: versions, the dataset (its manifest id and shard
-    schema version; None for weights saved without a dataset) and the full config."""
+    schema version, a list when its folders differ; None for weights saved without a dataset)
+    and the full config."""
     return {
         "package_version": package_version(),
         "tokenizer_version": tokenizer_version(),

@@ -110,6 +110,15 @@ def test_v2_plans_read_into_the_same_batches_as_v1_tokens(plans, v2_root, tmp_pa
     assert ds[0]["t"] == t
 
 
+def test_folders_of_both_schema_versions_read_as_one_stream(plans, tmp_path):
+    """DAgger's aggregate: an expert dataset in v1 and relabel rounds in v2 (the default)."""
+    _write(tmp_path / "expert", plans[:3], 1)
+    _write(tmp_path / "round", plans[3:6], 2)
+    _write(tmp_path / "round-v1", plans[3:6], 1)
+    mixed = _batches([tmp_path / "expert", tmp_path / "round"], "zarr")
+    assert mixed and _same(mixed, _batches([tmp_path / "expert", tmp_path / "round-v1"], "zarr"))
+
+
 def test_v2_arrays_are_a_small_fraction_of_v1_on_disk(plans, v2_root, tmp_path):
     _write(tmp_path / "v1", plans, 1, formats=("zarr",))
 

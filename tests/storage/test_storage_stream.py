@@ -194,12 +194,6 @@ def test_several_folders_read_as_one_stream_each_sample_once_per_epoch(many_shar
     assert resumed == straight[3:]
 
 
-def test_folders_of_different_schema_versions_are_refused(many_shards, tmp_path):
-    storage.Manifest.create(tmp_path / "plans", {"plans": True}, schema_version=2)
-    with pytest.raises(storage.StorageError, match=r"different schema versions \[1, 2\]"):
-        storage.ShardStream([many_shards, tmp_path / "plans"], "train")
-
-
 def _rank_loaders(root, world_size: int) -> list[storage.StreamLoader]:
     """One endless loader (one worker) per rank; with these blocks the ranks' first epochs are
     46 and 50 samples, so they cross their epoch boundaries at different batches."""

@@ -17,6 +17,7 @@ import yaml
 
 import storage
 from training.cli import main
+from training.data import dataset_identity
 from training.policy import Policy
 from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint
 from training_synthetic import labelled_sample, tiny_model_config, write_dataset
@@ -243,3 +244,10 @@ def test_unreadable_config_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["fit", "--config", str(tmp_path / "absent.yaml")])
     assert exit_info.value.code == 2 and "cannot read config" in capsys.readouterr().err
+
+
+def test_a_run_over_folders_of_both_schema_versions_records_each(tmp_path):
+    storage.Manifest.create(tmp_path / "expert", {"expert": True})
+    storage.Manifest.create(tmp_path / "round", {"round": 1}, schema_version=2)
+    assert dataset_identity([str(tmp_path / "expert"), str(tmp_path / "round")])[1] == [1, 2]
+    assert dataset_identity(str(tmp_path / "round"))[1] == 2
