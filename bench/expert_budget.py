@@ -26,7 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
 import held_out  # noqa: E402
-from mapf.config import ConfigError  # noqa: E402
+from mapf.config import ConfigError, resolve  # noqa: E402
 from pipeline import dagger  # noqa: E402
 from storage import Manifest  # noqa: E402
 
@@ -41,7 +41,8 @@ def with_budget(overrides: list[str], budget: int) -> list[str]:
 
 
 def loop_plan(config: str | None, overrides: list[str], budget: int, out: Path, flags: dict) -> dagger.Plan:
-    base = dagger.load_plan(config, overrides, flags)
+    # The loop's settings alone (no Plan: that would check the config's own `out` folder)
+    base = resolve(dagger.SCHEMA, path=config, overrides=overrides)
     if base["expert.data"] is not None or base["init.checkpoint"] is not None:
         raise ConfigError("the loop must generate its expert data and train round 0 (no expert.data, "
                           "no init.checkpoint): the budget is what is compared")

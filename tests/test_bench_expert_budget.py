@@ -11,8 +11,11 @@ from mapf.config import ConfigError  # noqa: E402
 
 
 def test_each_loop_labels_with_its_budget_in_generation_and_relabelling(tmp_path):
-    plans = {b: expert_budget.loop_plan("configs/dagger/cpu-recipe.yaml", ["rounds=1"], b, tmp_path, {})
-             for b in (1000, 3000)}
+    # the config's own folder holding a loop of other settings does not matter: each budget has its own
+    occupied = tmp_path / "recipe"
+    (occupied / "expert").mkdir(parents=True)
+    plans = {b: expert_budget.loop_plan("configs/dagger/cpu-recipe.yaml", ["rounds=1", f"out={occupied}"], b,
+                                        tmp_path, {}) for b in (1000, 3000)}
     for budget, plan in plans.items():
         assert plan.expert.max_iterations == budget and plan.relabel.max_iterations == budget
         assert plan.out == tmp_path / f"iterations-{budget}"
