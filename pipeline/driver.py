@@ -3,7 +3,7 @@
 Local Ray with `--workers` CPUs by default, or an existing cluster with `--address` (the
 dataset folder must then be on a file system every node sees). At most one task per CPU is in
 flight, so `--workers` also caps what the run takes from a shared cluster, and Ctrl-C has little
-to cancel. Ray retries a failed task up to `--retries` times when the failure may pass (a
+to stop. Ray retries a failed task up to `--retries` times when the failure may pass (a
 crashed or OOM-killed worker, TRANSIENT_ERRORS); a shard that still fails, or fails in a way its
 seeds would repeat, is reported with its seeds and the run goes on.
 Each finished shard is added to the manifest at once (an atomic save), so an interrupted run
@@ -35,7 +35,7 @@ from pipeline.faults import counter_folder
 from pipeline.shard_plan import ShardSpec
 from pipeline.progress import Progress, _duration
 from pipeline.seeds import instance_seed
-from pipeline.shard_task import TRANSIENT_ERRORS, ShardJob, damaged_shards, discard_leftovers, run_shard
+from pipeline.shard_task import TRANSIENT_ERRORS, ShardJob, damaged_shards, discard_leftovers, run_shard, stop_flag
 from pipeline.stats import ShardStats, stats_by_map_type, summary_table, total
 from pipeline.stats_log import StatsLog
 from pipeline.validate import Prepared
@@ -43,7 +43,7 @@ from storage.verify import plural
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # failed: shards failed or fail their checks
 CHECK_BATCH = 16  # at most this many shards checked per Ray task
-CANCEL_WAIT_S = 10.0  # how long an interrupt waits for the cancelled tasks' workers to end
+STOP_WAIT_S = 10.0  # how long an interrupt waits for the running shard tasks to stop
 RELABEL_SAMPLES_PER_EPISODE = 11  # what a relabelled episode writes (the CPU recipe's rounds: 8,536 samples / 800)
 
 
@@ -168,6 +168,7 @@ class _Run:
         relabel = self.prepared.relabel
         if relabel is not None:  # compile the policy where each worker plays enough episodes
             relabel = dataclasses.replace(relabel, compile=should_compile("auto", self._episodes_left(), self.capacity))
+        stop_flag(self.dataset_dir).unlink(missing_ok=True)  # an interrupted run's request
         queue = list(reversed(self.pending))
         in_flight: dict[ray.ObjectRef, tuple[ShardSpec, float]] = {}
         try:
@@ -183,24 +184,26 @@ class _Run:
                     spec, submitted = in_flight.pop(ref)
                     self._collect(ref, spec, submitted)
         finally:
-            self._cancel(in_flight)
+            self._stop(in_flight)
         self.report.exit_code = EXIT_FAILED if self.report.failed else EXIT_OK
 
-    def _cancel(self, in_flight: dict[ray.ObjectRef, tuple[ShardSpec, float]]) -> None:
+    def _stop(self, in_flight: dict[ray.ObjectRef, tuple[ShardSpec, float]]) -> None:
         """Stop the tasks still running (an interrupt) so that the run leaves only finished shards,
-        all in the manifest: a task that finished before the cancel reached it is kept, the
-        temporary files of a cancelled one removed. A worker that outlives CANCEL_WAIT_S keeps
-        them (as a killed run would): deleting them under it would race its writes."""
+        all in the manifest: a task that finished before it saw the request is kept; one that
+        stopped has removed its temporary files. The request is STOP_FLAG in the dataset folder,
+        seen by every node, not ray.cancel: in Ray 2.61 a cancel that crosses the task's start
+        aborts the driver ("Tried to complete task that was not pending"). A task that outlives
+        STOP_WAIT_S (one long instance) keeps its files, as a killed run would; the flag stays
+        until the next run starts, so that such a task still stops."""
         if not in_flight:
             return
-        for ref in in_flight:
-            ray.cancel(ref, force=True)
-        ended, _ = ray.wait(list(in_flight), num_returns=len(in_flight), timeout=CANCEL_WAIT_S)
+        stop_flag(self.dataset_dir).touch()
+        ended, _ = ray.wait(list(in_flight), num_returns=len(in_flight), timeout=STOP_WAIT_S)
         for ref in ended:
             spec, submitted = in_flight[ref]
             try:
                 entry = ray.get(ref)
-            except ray.exceptions.RayError:  # cancelled: not a failure of the shard
+            except ray.exceptions.RayError:  # stopped (or failed on the way): not kept
                 discard_leftovers(self.dataset_dir, spec.name)
             else:
                 self._add(entry, spec, submitted)

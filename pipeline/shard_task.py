@@ -36,6 +36,20 @@ from storage.writer import shard_paths
 # and killed workers are always retried by Ray.
 TRANSIENT_ERRORS = (OSError, MemoryError, InjectedFault)
 
+# A file in the dataset folder that tells its shard tasks to stop (an interrupted driver's
+# request; see driver._Run._stop): checked before each instance, so a task ends within one
+# instance and removes its temporary files itself.
+STOP_FLAG = ".stop-requested"
+
+
+class ShardStopped(Exception):
+    """The driver asked this run's shard tasks to stop (STOP_FLAG): not a failure of the shard."""
+
+
+def stop_flag(dataset_dir: str | Path) -> Path:
+    return Path(dataset_dir) / STOP_FLAG
+
+
 # A shard whose instances keep failing (an expert budget too small for the agent counts, say)
 # stops after this many draws in a row without a kept instance, instead of looping forever.
 MAX_DRAWS_WITHOUT_KEEP = 200
@@ -74,6 +88,8 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
         collected = 0  # samples or kept instances, as spec.unit says
         attempt = draws_since_keep = 0
         while collected < spec.target:
+            if stop_flag(job.dataset_dir).exists():
+                raise ShardStopped(spec.name)
             if draws_since_keep >= MAX_DRAWS_WITHOUT_KEEP:
                 raise ShardStalled(
                     f"shard {spec.name} (dataset seed {config.seed}): {draws_since_keep} instances in a row "

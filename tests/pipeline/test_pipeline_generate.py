@@ -119,6 +119,28 @@ def test_a_shard_that_cannot_finish_is_reported_without_retries(tmp_path, local_
     assert "ShardStalled: shard random-00000 (dataset seed 3): 200 instances in a row were dropped (too long 200)" in err
 
 
+def test_a_shard_task_stops_at_the_drivers_request_and_removes_its_files(tmp_path):
+    """The stop file an interrupted driver leaves (no ray.cancel: see driver._Run._stop)."""
+    from pipeline.cli import build_parser, config_from_args
+    from pipeline.shard_task import ShardJob, ShardStopped, run_shard, stop_flag
+    from pipeline.validate import prepare
+
+    out = tmp_path / "data"
+    config, _ = config_from_args(build_parser().parse_args(["generate", *SMALL, "--out", str(out)]))
+    prepared = prepare(config)
+    spec = prepared.shards[0]
+    attrs = {"config_hash": "0" * 64, "tokenizer_version": prepared.content["tokenizer_version"],
+             "map_type": spec.map_type, "shard_id": spec.shard_id}
+    job = ShardJob(spec, config, str(out), attrs)
+    out.mkdir()
+    stop_flag(out).touch()
+    with pytest.raises(ShardStopped):
+        run_shard(job, prepared.benchmark_hashes)
+    assert sorted(p.name for p in out.rglob("*")) == [stop_flag(out).name, "wds", "zarr"]  # empty folders
+    stop_flag(out).unlink()
+    assert run_shard(job, prepared.benchmark_hashes)["name"] == spec.name
+
+
 def test_samples_target_is_met_exactly_with_the_wait_cap(tmp_path, local_ray, capsys):
     out = tmp_path / "samples"
     args = ["--maps", "random,mazes", "--mix", "0.5,0.5", "--samples", "90", "--shard-size", "30",
