@@ -181,8 +181,8 @@ class _Run:
                     in_flight[remote.remote(job, hashes)] = (spec, time.monotonic())
                 ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
                 for ref in ready:
-                    spec, submitted = in_flight.pop(ref)
-                    self._collect(ref, spec, submitted)
+                    self._collect(ref, *in_flight[ref])
+                    del in_flight[ref]  # only now: an interrupt inside _collect leaves the shard to _stop
         finally:
             self._stop(in_flight)
         self.report.exit_code = EXIT_FAILED if self.report.failed else EXIT_OK
@@ -201,6 +201,8 @@ class _Run:
         ended, _ = ray.wait(list(in_flight), num_returns=len(in_flight), timeout=STOP_WAIT_S)
         for ref in ended:
             spec, submitted = in_flight[ref]
+            if spec.name in self.report.finished:  # interrupted after its manifest entry was saved
+                continue
             try:
                 entry = ray.get(ref)
             except ray.exceptions.RayError:  # stopped (or failed on the way): not kept
