@@ -105,6 +105,12 @@ class GenerateConfig:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> GenerateConfig:
+        """A config from `to_dict`'s output, checked like a file; fields it lacks (a version that
+        had them not yet) take their defaults."""
+        return cls(**check(SCHEMA, collect(SCHEMA, mapping=dict(values))))
+
 
 RUN_FIELDS = frozenset({"out", "workers", "address", "retries"})
 FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(GenerateConfig))

@@ -10,7 +10,8 @@
 
 Everything lives under one folder (`out`):
 
-    OUT/dagger.json                 the config and every finished stage (written atomically)
+    OUT/dagger.json                 the config, every finished stage and each started stage's
+                                    resolved config (written atomically)
     OUT/expert/                     the expert dataset (when generated here)
     OUT/round_K/relabel/            round K's relabelled dataset (K >= 1)
     OUT/round_K/fit/version_N/      round K's training run (TensorBoard + checkpoints)
@@ -274,9 +275,29 @@ class Loop:
         started = time.monotonic()
         result = {**run(), "wall_s": round(time.monotonic() - started, 1)}  # of the run that finished it
         self.state["stages"][name] = result
+        self._save()
+        return result
+
+    def _save(self) -> None:
         self.plan.out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.plan.out / STATE, json.dumps(self.state, indent=1) + "\n")
-        return result
+
+    def _pinned(self, name: str, resolved: dict[str, Any]) -> dict[str, Any]:
+        """The config stage `name` runs with: the one recorded when it first started, else
+        `resolved`, recorded now. A stage in progress thus resumes as it began even when the
+        installed code resolves other defaults since (an upgrade between two sessions)."""
+        configs = self.state.setdefault("configs", {})
+        if name not in configs:
+            configs[name] = resolved
+            self._save()
+        return configs[name]
+
+    def _generate_config(self, name: str, resolved: Any) -> Any:
+        """A generate stage's pinned config with this run's run settings (workers, out, ...)."""
+        from pipeline.config import RUN_FIELDS, GenerateConfig
+
+        pinned = GenerateConfig.from_dict(self._pinned(name, resolved.to_dict()))
+        return dataclasses.replace(pinned, **{field: getattr(resolved, field) for field in RUN_FIELDS})
 
     def run(self) -> list[dict[str, Any]]:
         """Every round's row (data, steps, held-out success, chosen checkpoint)."""
@@ -306,7 +327,7 @@ class Loop:
                          "chosen": best["checkpoint"], "chosen_round": best["round"]})
             self._log_round(k, rows[-1], picked)
         self.state["result"] = {"chosen": best["checkpoint"], "held_out_success": best["success"], "rounds": rows}
-        atomic_write_text(plan.out / STATE, json.dumps(self.state, indent=1) + "\n")
+        self._save()
         self._export(self.state["result"])
         return rows
 
@@ -332,7 +353,7 @@ class Loop:
     def _expert_data(self) -> dict[str, Any]:
         if self.plan.expert is None:
             return {"path": str(self.plan.expert_data), "generated": False}
-        _generate(self.plan.expert, None)
+        _generate(self._generate_config("expert", self.plan.expert), None)
         return {"path": str(self.plan.expert_data), "generated": True}
 
     def _relabel(self, k: int, checkpoint: str) -> dict[str, Any]:
@@ -340,16 +361,20 @@ class Loop:
 
         plan = self.plan
         out = plan.round_dir(k) / "relabel"
-        config = dataclasses.replace(plan.relabel, out=str(out), seed=plan.relabel.seed + 1000 * k)
+        config = self._generate_config(f"round_{k}/relabel", dataclasses.replace(
+            plan.relabel, out=str(out), seed=plan.relabel.seed + 1000 * k))
         settings = RelabelSettings.create(checkpoint, plan["relabel.every"], plan["relabel.horizon"],
                                           plan["relabel.sample"], plan["relabel.stuck"])
         _generate(config, settings)
         return {"path": str(out), "checkpoint": checkpoint}
 
     def _fit(self, k: int, data: list[str], init_from: str | None) -> dict[str, Any]:
+        from training.config import load_config
         from training.fit import finished_run, plan_fit, run_fit
 
-        config = fit_config(self.plan, k, data, init_from)
+        resolved = fit_config(self.plan, k, data, init_from)
+        pinned = self._pinned(f"round_{k}/fit", resolved)  # with this run's threads
+        config = load_config(None, mapping={**pinned, "trainer": {**pinned["trainer"], "threads": resolved["trainer"]["threads"]}})
         fit = plan_fit(config, "auto")
         done = finished_run(fit) if fit.target.resume_from is None else None
         if done is None:

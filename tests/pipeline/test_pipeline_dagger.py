@@ -4,6 +4,7 @@ policy; another config into the same folder refused."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -49,6 +50,29 @@ def test_bad_settings_are_refused_before_any_work(tmp_path, capsys, flags, messa
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err, err
     assert not out.exists()
+
+
+def test_a_stage_in_progress_resumes_with_the_config_it_started_with(tmp_path, monkeypatch):
+    """As after an upgrade that changed a default: the stage keeps its recorded config, all but
+    the run settings (here --workers), which come from the new run."""
+    started = []
+
+    def interrupted(config, relabel):
+        started.append(config)
+        raise dagger.Interrupted("stopped")
+
+    monkeypatch.setattr(dagger, "_generate", interrupted)
+    plan = dagger.load_plan(None, ['expert.set=["instances=6","max_iterations=300"]'],
+                            {"out": str(tmp_path / "loop"), "workers": 2, "threads": None})
+    with pytest.raises(dagger.Interrupted):
+        dagger.Loop(plan).run()
+    upgraded = dataclasses.replace(plan, expert=dataclasses.replace(plan.expert, schema=1, max_iterations=9, workers=1))
+    with pytest.raises(dagger.Interrupted):
+        dagger.Loop(upgraded).run()
+    first, resumed = started
+    assert (first.schema, first.max_iterations, first.workers) == (2, 300, 2)
+    assert resumed == dataclasses.replace(first, workers=1)
+    assert dagger.read_state(plan.out)["configs"]["expert"]["schema"] == 2
 
 
 @pytest.mark.heavy
