@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
 import storage  # noqa: E402
 import storage_rows  # noqa: E402
+from storage.shards import ZarrShard  # noqa: E402
 
 AGENTS = (16, 32, 48, 64)
 CODECS = {
@@ -154,16 +155,40 @@ def read_table(root: Path, trajectories, shards: int, epochs: int, batch_size: i
 
 
 def dataset_table(folders: list[Path], batch_size: int) -> list[dict]:
-    """Generated datasets: zarr bytes per agent row, one epoch read without workers."""
+    """Generated datasets: zarr bytes per agent row, one epoch read without workers, and for
+    schema v2 where a row's CPU time goes."""
     results = []
     for folder in folders:
         manifest = storage.Manifest.load(folder)
         totals = manifest.totals
+        read = _read(folder, "zarr", 0, 1, batch_size)
+        split = v2_cost_split(manifest, read["rows_per_cpu_s"]) if manifest.schema_version == 2 else {}
         results.append({"dataset": str(folder), "schema": manifest.schema_version,
                         "agent_rows": totals["agent_rows"],
-                        "bytes_per_row": totals["bytes"]["zarr"] / totals["agent_rows"],
-                        **_read(folder, "zarr", 0, 1, batch_size)})
+                        "bytes_per_row": totals["bytes"]["zarr"] / totals["agent_rows"], **read, **split})
     return results
+
+
+def v2_cost_split(manifest: storage.Manifest, rows_per_cpu_s: float) -> dict:
+    """CPU microseconds per agent row of a v2 epoch, in parts timed alone over every shard:
+    opening the shard and decoding its arrays (zarr), regenerating the tokens of all its
+    samples (a fresh tokenizer context per instance, as a read makes them), and the rest of
+    the read (the stream's windows and shuffling, collation) as what is left of the whole."""
+    zarr_s = tokens_s = 0.0
+    rows = 0
+    for entry in manifest.shards:
+        start = time.process_time()
+        shard = ZarrShard(manifest.dir, entry)
+        table = shard.plans
+        opened = time.process_time()
+        table.tokens(shard.sample_instance, shard.sample_t)
+        zarr_s, tokens_s = zarr_s + opened - start, tokens_s + time.process_time() - opened
+        rows += shard.num_agent_rows
+    total_us = 1e6 / rows_per_cpu_s
+    return {"zarr_us_per_row": 1e6 * zarr_s / rows, "tokens_us_per_row": 1e6 * tokens_s / rows,
+            "rest_us_per_row": total_us - 1e6 * (zarr_s + tokens_s) / rows,
+            "samples_per_instance": sum(e["samples"] for e in manifest.shards)
+            / sum(e["instances"] for e in manifest.shards)}
 
 
 def print_table(title: str, rows: list[dict], columns: list[str]) -> None:
@@ -211,6 +236,11 @@ def main() -> None:
         print_table("generated datasets (zarr, one epoch, 0 workers)", datasets,
                     ["dataset", "schema", "agent_rows", "bytes_per_row", "rows_per_wall_s",
                      "rows_per_cpu_s"])
+        split = [row for row in datasets if row["schema"] == 2]
+        if split:
+            print_table("where a schema v2 row's CPU goes (microseconds per agent row)", split,
+                        ["dataset", "samples_per_instance", "zarr_us_per_row", "tokens_us_per_row",
+                         "rest_us_per_row"])
     out = benchlib.write_results("storage", {
         "agent_rows": rows, "wait_share": waits,
         "rows": "tokenizer on random instances, random shortest-path motion (bench/storage_rows.py)", "codecs": codecs, "write": writes,
