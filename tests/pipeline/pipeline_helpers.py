@@ -34,11 +34,18 @@ def cli_command(*args: str) -> list[str]:
 
 
 def start_cli(args: list[str], log: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
-    """`pipeline <args>` in a subprocess of its own session (so it and its Ray can be killed together)."""
+    """`pipeline <args>` in a subprocess of its own session (so it and its Ray can be killed
+    together), with SIGINT's default action whatever the suite's: a suite started in the
+    background by a script (`pytest &`) ignores SIGINT, a child inherits that, and Python then
+    never raises KeyboardInterrupt, so a Ctrl-C test would see the run finish instead."""
     return subprocess.Popen(
         cli_command(*args), cwd=REPO, stdout=log.open("w"), stderr=subprocess.STDOUT,
-        env={**os.environ, **(env or {})}, start_new_session=True,
+        env={**os.environ, **(env or {})}, start_new_session=True, preexec_fn=_default_sigint,
     )  # fmt: skip
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def kill_session(session_id: int, sig: int = signal.SIGKILL) -> None:
