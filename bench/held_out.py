@@ -1,10 +1,18 @@
 """Closed-loop success of several policies on the same generated held-out episodes (random and
 mazes maps from `evaluation.held_out`, never the benchmark), decentralised, no shield: how the
 bench scripts compare settings before the benchmark is run. Used by sampling_temperature.py and
-expert_budget.py."""
+expert_budget.py; run alone, it compares checkpoints (sampled, T = 1), e.g. a candidate against
+the shipped policy before it replaces it:
+
+    python bench/held_out.py --checkpoints pretrained,runs/dagger/x/policy.ckpt --agents 24,40 \
+        --instances 32 --seed 101 --workers 2
+
+Prints success per map type with 95% Wilson intervals; writes bench/results/held_out.json.
+"""
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from evaluation.held_out import held_out_instances
@@ -64,3 +72,40 @@ def print_rows(rows: list[dict], heading: str) -> None:
         cells = " ".join(f"{row[n]['success']:>5.2f} [{row[n]['low']:.2f}, {row[n]['high']:.2f}]".rjust(20)
                          for n in (*MAP_TYPES, "mean"))
         print(f"{row['variant']:>{width}} {row['agents']:>6} {cells}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="Checkpoints compared on the same held-out episodes.")
+    parser.add_argument("--checkpoints", required=True, help="comma list of .ckpt files (or pretrained)")
+    parser.add_argument("--agents", default="24,40", help="comma list of agent counts (default 24,40)")
+    parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
+    parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    import benchlib
+    from training.policy import checkpoint_file
+
+    try:
+        agent_counts = [int(a) for a in args.agents.split(",") if a]
+    except ValueError:
+        parser.error("--agents is a comma list of integers")
+    checkpoints = [checkpoint_file(c).resolve() for c in args.checkpoints.split(",") if c]
+    missing = [str(c) for c in checkpoints if not c.is_file()]
+    if missing or not checkpoints or not agent_counts or min(agent_counts) < 1 or args.instances < 1:
+        parser.error(f"checkpoints not found: {', '.join(missing)}" if missing
+                     else "give checkpoints, positive agent counts and instances")
+    labels = [f"{i}: {c.parent.name}/{c.name}" for i, c in enumerate(checkpoints)]
+    variants = {label: {"checkpoint": str(c), "sample": True} for label, c in zip(labels, checkpoints)}
+    rows, wall = score(variants, agent_counts, args.instances, args.seed, args.workers)
+    info = benchlib.machine()
+    print(f"machine: {benchlib.machine_text(info)}, {info['date']}, commit {benchlib.commit()}, "
+          f"load average {info['load_average_1min']:.1f}; {len(rows) * 2 * args.instances} episodes in {wall:.0f} s")
+    print_rows(rows, "checkpoint")
+    out = benchlib.write_results("held_out", {
+        "checkpoints": [str(c) for c in checkpoints], "seed": args.seed, "instances_per_cell": args.instances,
+        "wall_seconds": wall, "rows": rows}, info=info)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
