@@ -35,6 +35,15 @@ def machine_text(info: dict) -> str:
     return f"{info['cpu']}, {info['cores']} cores"
 
 
+def against_target(value: float, target: float, *, at_least: bool = True) -> str:
+    """How a measured value stands against an issue's target: "met (1.3x)" or "missed 2.2x",
+    the factor always >= 1 (how far past the target, or how far short of it)."""
+    if value <= 0:
+        return "missed (nothing measured)"
+    ratio = value / target if at_least else target / value
+    return f"met ({ratio:.2f}x)" if ratio >= 1 else f"missed {1 / ratio:.1f}x"
+
+
 def commit() -> str:
     """Short hash of the checked-out commit, or "unknown" outside a git checkout."""
     return source_commit(ROOT)

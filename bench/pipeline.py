@@ -37,6 +37,8 @@ from storage import Manifest
 sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
 
+MIN_ROWS_PER_WORKER_S = 2000  # issue 16: kept agent rows per worker-second, on the default and the LC-MAPF recipe
+
 
 def warm_up(workers: int) -> None:
     """Start every worker process before timing (Ray starts them lazily, ~1 s each)."""
@@ -106,6 +108,20 @@ def table(rows: list[dict]) -> str:
     return "\n".join([fmt(head), fmt(["-" * w for w in widths]), *map(fmt, lines)])
 
 
+def target_lines(rows: list[dict], config: str | None, wait_cap: float | None) -> list[str]:
+    """Every run against issue 16's rate target, per worker-second of wall time (the target's
+    unit) and per CPU-second of the workers (what a loaded machine still measures fairly)."""
+    lines = [f"against issue 16's target (>= {MIN_ROWS_PER_WORKER_S:,} kept agent rows per worker-second), "
+             f"config {config or 'the default'}, wait cap {wait_cap if wait_cap is not None else 'none'}:"]
+    for r in rows:
+        r["target"] = {"per_worker_second": benchlib.against_target(r["rows_per_core_second"], MIN_ROWS_PER_WORKER_S),
+                       "per_cpu_second": benchlib.against_target(r["rows_per_cpu_second"], MIN_ROWS_PER_WORKER_S)}
+        lines.append(f"  budget {r['budget']}, {r['workers']} workers: {r['rows_per_core_second']:,.0f} per worker-s "
+                     f"{r['target']['per_worker_second']}, {r['rows_per_cpu_second']:,.0f} per CPU-s "
+                     f"{r['target']['per_cpu_second']}")
+    return lines
+
+
 def reference_quality(budget: str, instances: int = 6) -> dict:
     """The expert at this budget on docs/design.md 10's reference instances: sum of loss over the lower bound."""
     import expert
@@ -164,6 +180,8 @@ def main() -> None:
     rows.sort(key=lambda r: (budgets.index(r["budget"]), r["workers"]))
     text = table(rows)
     print(text)
+    wait_cap = load_config(args.config, {})[0].max_wait_fraction
+    print("\n" + "\n".join(target_lines(rows, args.config, wait_cap)))
     reference = [reference_quality(budget) for budget in budgets]
     print("\n" + reference_table(reference))
     info = benchlib.machine()

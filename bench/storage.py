@@ -40,6 +40,9 @@ CODECS = {
     "blosc-lz4-5": lambda: BloscCodec(cname="lz4", clevel=5, shuffle="noshuffle"),
 }
 CHUNK_ROWS = (4096, 16384, 65536)
+# Issue 16's targets: the paper's 750 M agent rows in <= 18 GB, and one core feeding a GPU
+MAX_BYTES_PER_ROW = 24
+MIN_READ_ROWS_PER_CPU_S = 1_000_000
 
 
 def cpu_seconds() -> float:
@@ -200,6 +203,27 @@ def print_table(title: str, rows: list[dict], columns: list[str]) -> None:
                          for c in columns))
 
 
+def targets(writes: list[dict], reads: list[dict], datasets: list[dict]) -> list[dict]:
+    """Every measured layout and dataset against issue 16's two targets: the size for zarr (the
+    training store; webdataset tars are plain tokens by design), the read rate without
+    DataLoader workers (one core's own) for every layout."""
+    def size(what: str, bytes_per_row: float) -> dict:
+        return {"what": f"{what}: bytes per agent row", "measured": bytes_per_row, "target": f"<= {MAX_BYTES_PER_ROW}",
+                "verdict": benchlib.against_target(bytes_per_row, MAX_BYTES_PER_ROW, at_least=False)}
+
+    def rate(what: str, rows_per_cpu_s: float) -> dict:
+        return {"what": f"{what}: read, rows per CPU-s", "measured": rows_per_cpu_s,
+                "target": f">= {MIN_READ_ROWS_PER_CPU_S:,}",
+                "verdict": benchlib.against_target(rows_per_cpu_s, MIN_READ_ROWS_PER_CPU_S)}
+
+    verdicts = [size(w["format"], w["bytes_per_row"]) for w in writes if w["format"].startswith("zarr")]
+    verdicts += [rate(r["format"], r["rows_per_cpu_s"]) for r in reads if r["workers"] == 0]
+    for d in datasets:
+        name = f"{d['dataset']} (v{d['schema']})"
+        verdicts += [size(name, d["bytes_per_row"]), rate(name, d["rows_per_cpu_s"])]
+    return verdicts
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--instances", type=int, default=400)
@@ -241,10 +265,12 @@ def main() -> None:
             print_table("where a schema v2 row's CPU goes (microseconds per agent row)", split,
                         ["dataset", "samples_per_instance", "zarr_us_per_row", "tokens_us_per_row",
                          "rest_us_per_row"])
+    verdicts = targets(writes, reads, datasets)
+    print_table("against issue 16's targets", verdicts, ["what", "measured", "target", "verdict"])
     out = benchlib.write_results("storage", {
         "agent_rows": rows, "wait_share": waits,
         "rows": "tokenizer on random instances, random shortest-path motion (bench/storage_rows.py)", "codecs": codecs, "write": writes,
-        "read": reads, "datasets": datasets}, info=info, out=args.out)
+        "read": reads, "datasets": datasets, "targets": verdicts}, info=info, out=args.out)
     print(f"\nwrote {out}")
 
 
