@@ -19,20 +19,36 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 
 
+# Instruction sets that change what a core does per cycle in our hot loops (matmuls, searches)
+ISA_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")
+
+
 def machine() -> dict:
-    """CPU model (from lscpu), core count, 1-minute load average and the local time (ISO 8601)."""
+    """CPU model, family and model number and the ISA_FLAGS it has (from lscpu: machines that
+    share a model name can differ 3x, e.g. two "AMD EPYC" generations), core count, 1-minute
+    load average and the local time (ISO 8601)."""
+    fields = {}
     try:
         lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        model = next(line.split(":", 1)[1].strip() for line in lscpu.splitlines() if line.startswith("Model name"))
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        model = platform.processor() or "unknown CPU"
-    return {"cpu": model, "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+        fields = dict(line.split(":", 1) for line in lscpu.splitlines() if ":" in line)
+        fields = {key.strip(): value.strip() for key, value in fields.items()}
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    flags = fields.get("Flags", "").split()
+    return {"cpu": fields.get("Model name") or platform.processor() or "unknown CPU",
+            "cpu_family": fields.get("CPU family"), "cpu_model": fields.get("Model"),
+            "isa": [flag for flag in ISA_FLAGS if flag in flags],
+            "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
             "date": datetime.now().astimezone().isoformat(timespec="seconds")}
 
 
 def machine_text(info: dict) -> str:
-    """One line for a table's heading: "AMD EPYC 7B13, 2 cores"."""
-    return f"{info['cpu']}, {info['cores']} cores"
+    """One line for a table's heading: "AMD EPYC (family 26, model 2; avx2, avx512f), 2 cores"."""
+    detail = ", ".join(f"{name} {info[key]}" for name, key in (("family", "cpu_family"), ("model", "cpu_model"))
+                       if info.get(key))
+    if info.get("isa"):
+        detail += "; " + ", ".join(info["isa"])
+    return f"{info['cpu']}{f' ({detail})' if detail else ''}, {info['cores']} cores"
 
 
 def against_target(value: float, target: float, *, at_least: bool = True) -> str:

@@ -188,28 +188,21 @@ class PlanTable:
     def tokens(self, sample_instance: np.ndarray, sample_t: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
         """obs uint8 [R, 256] and adj int16 [R, 13] of these samples, rows back to back in
-        sample order: one tokenizer context per run of samples of one instance."""
+        sample order: one native call for them all (a tokenizer context per run of samples of
+        one instance, as `tokenize` makes them)."""
         sample_instance = np.asarray(sample_instance, dtype=np.int64)
         sample_t = np.asarray(sample_t, dtype=np.int64)
-        runs = np.flatnonzero(np.diff(sample_instance)) + 1
-        obs_parts, adj_parts = [], []
-        for first, end in zip(np.concatenate([[0], runs]), np.concatenate([runs, [len(sample_t)]])):
-            i = int(sample_instance[first])
-            steps = sample_t[first:end]
-            if not 0 <= i < len(self) or (steps >= self.steps[i]).any() or (steps < 0).any():
-                raise StorageError(f"{self.where}: samples ask for instance {i}, steps "
-                                   f"{int(steps.min())}..{int(steps.max())}; the shard has "
-                                   f"{len(self)} instances")
-            try:
-                obs, adj = tokenize(self.plan(i), steps)
-            except (ValueError, IndexError) as error:  # a damaged plan: moves > 4, bad positions
-                raise StorageError(f"{self.where}: instance {i}: {error}") from None
-            obs_parts.append(obs.reshape(-1, schema.NUM_TOKENS))
-            adj_parts.append(adj.reshape(-1, schema.NUM_SLOTS))
-        if not obs_parts:
-            return (np.zeros((0, schema.NUM_TOKENS), np.uint8),
-                    np.zeros((0, schema.NUM_SLOTS), np.int16))
-        return np.concatenate(obs_parts), np.concatenate(adj_parts)
+        outside = (sample_instance < 0) | (sample_instance >= len(self))
+        if not outside.any():
+            outside = (sample_t < 0) | (sample_t >= self.steps[sample_instance])
+        if outside.any():
+            s = int(np.flatnonzero(outside)[0])
+            raise StorageError(f"{self.where}: sample {s} asks for instance {int(sample_instance[s])}, step "
+                               f"{int(sample_t[s])}; the shard has {len(self)} instances")
+        try:
+            return tokenizer.tokenize_samples(self.arrays, sample_instance, sample_t)
+        except ValueError as error:  # a damaged plan: moves > 4, bad positions
+            raise StorageError(f"{self.where}: {error}") from None
 
 
 def tokenize(plan: Plan, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ and `decode`. The format is docs/design.md 5 (MAPF-GPT's training observation).
 """
 
 from tokenizer import vocab
-from tokenizer.context import Context, tokenize
+from tokenizer.context import Context, tokenize, tokenize_samples
 from tokenizer.vocab import NUM_SLOTS, NUM_TOKENS, PAD, TOKENIZER_VERSION, VOCAB_SIZE, decode
 
 __all__ = [
@@ -18,5 +18,6 @@ __all__ = [
     "VOCAB_SIZE",
     "decode",
     "tokenize",
+    "tokenize_samples",
     "vocab",
 ]

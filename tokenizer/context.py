@@ -113,3 +113,20 @@ def tokenize(grid, positions, goals, history) -> tuple[np.ndarray, np.ndarray]:
     A one-off call; use `Context` to keep the distance tables across steps.
     """
     return Context(grid, goals).tokenize(positions, history)
+
+
+# The arrays of a schema v2 shard's plans (storage.schema.PLAN_ARRAYS) and their dtypes.
+PLAN_ARRAY_DTYPES = {"map_shape": np.int16, "map_bits": np.uint8, "map_ptr": np.int64, "starts": np.int16,
+                     "goals": np.int16, "agent_ptr": np.int64, "moves": np.uint8, "moves_ptr": np.int64}
+
+
+def tokenize_samples(plans: dict[str, np.ndarray], sample_instance, sample_t) -> tuple[np.ndarray, np.ndarray]:
+    """Tokens uint8 [R, 256] and adjacency int16 [R, 13] of the samples (instance, step) of a
+    schema v2 shard from its plan arrays (`plans`: the PLAN_ARRAY_DTYPES names), the samples'
+    rows back to back in sample order: one native call for the shard, a fresh context per run
+    of samples of one instance, the same tokens as `Context(map, goals).tokenize_steps` of
+    each instance's replayed plan. ValueError names the instance of a damaged plan."""
+    arrays = {name: np.ascontiguousarray(plans[name], dtype=dtype) for name, dtype in PLAN_ARRAY_DTYPES.items()}
+    return _native.tokenize_samples(**arrays, sample_instance=_integers(sample_instance, "sample_instance", ("S",),
+                                                                         np.int64),
+                                    sample_t=_integers(sample_t, "sample_t", ("S",), np.int64))

@@ -296,3 +296,44 @@ def test_stored_moves_replay_into_the_paths_and_jumps_are_refused(plans):
     jumped[2, 1] += 2
     with pytest.raises(ValueError, match="agent 1 jumps from .* at step 1 to .* at step 2"):
         mapf.actions_from_paths(jumped)
+
+
+def test_one_native_call_tokenizes_a_shards_samples_as_each_instance_alone(plans):
+    arrays = storage.plans.plan_arrays([storage.plans.Plan(p["grid"].obstacles, p["starts"], p["goals"], p["moves"])
+                                        for p in plans[:4]])
+    rng = np.random.default_rng(3)
+    # runs of one instance in any order, one instance twice apart, repeated steps
+    sample_instance = np.array([2, 2, 0, 3, 3, 3, 0, 1, 2])
+    sample_t = np.array([int(rng.integers(len(plans[i]["moves"]))) for i in sample_instance])
+    sample_t[1] = sample_t[0]
+    obs, adj = tokenizer.tokenize_samples(arrays, sample_instance, sample_t)
+    expected_obs, expected_adj = [], []
+    for i, t in zip(sample_instance, sample_t):
+        p = plans[i]
+        o, a, _ = tokenizer.Context(p["grid"], p["goals"]).tokenize_steps(p["paths"], [t])
+        expected_obs.append(o[0])
+        expected_adj.append(a[0])
+    assert np.array_equal(obs, np.concatenate(expected_obs)) and np.array_equal(adj, np.concatenate(expected_adj))
+    empty_obs, empty_adj = tokenizer.tokenize_samples(arrays, np.zeros(0, int), np.zeros(0, int))
+    assert empty_obs.shape == (0, tokenizer.NUM_TOKENS) and empty_adj.shape == (0, tokenizer.NUM_SLOTS)
+
+
+@pytest.mark.parametrize("name, index, value, message", [
+    ("moves", -1, 7, "instance 3: agent .*'s move at step .* is 7, not an action id 0..4"),
+    ("map_ptr", 2, 0, "instance 1: its map's bits disagree with its shape"),
+    ("moves_ptr", 4, 10**9, "instance 3: its agents and moves disagree"),
+    ("goals", (-1, 0), -5, "instance 3: agent .*'s goal is not a free cell"),
+    ("starts", (-1, 0), -5, "instance 3: .*off the grid"),
+])
+def test_a_damaged_plan_array_raises_naming_the_instance(plans, name, index, value, message):
+    arrays = storage.plans.plan_arrays([storage.plans.Plan(p["grid"].obstacles, p["starts"], p["goals"], p["moves"])
+                                        for p in plans[:4]])
+    arrays[name][index] = value
+    with pytest.raises(ValueError, match=message):
+        tokenizer.tokenize_samples(arrays, [0, 1, 2, 3], [0, 0, 0, 0])
+
+
+def test_a_sample_outside_the_shard_raises():
+    arrays = storage.plans.plan_arrays([])
+    with pytest.raises(ValueError, match="asks for instance 0; the shard has 0"):
+        tokenizer.tokenize_samples(arrays, [0], [0])

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "context.hpp"
+#include "plan_tokens.hpp"
 #include "mapf/bind_arrays.hpp"
 #include "mapf/components.hpp"
 #include "mapf/moves.hpp"
@@ -19,6 +20,10 @@ namespace {
 
 using HistoryArray = nb::ndarray<const int8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using StepsArray = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+template <class T>
+using Column = nb::ndarray<const T, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+template <class T>
+using Pairs = nb::ndarray<const T, nb::ndim<2>, nb::shape<-1, 2>, nb::c_contig, nb::device::cpu>;
 
 // An output buffer that becomes a numpy array owning it (freed if an exception comes first).
 template <class T>
@@ -42,12 +47,9 @@ class OutputArray {
 };
 
 GoalStore parse_store(const std::string& name, bool shared, size_t agents, size_t cells) {
-  constexpr size_t kDenseBudgetBytes = size_t{64} << 20;  // beyond this, auto picks compact
   if (name == "dense") return GoalStore::kDense;
   if (name == "compact") return GoalStore::kCompact;
-  if (name == "auto")
-    return shared || agents * cells * sizeof(mapf::Dist) <= kDenseBudgetBytes ? GoalStore::kDense
-                                                                              : GoalStore::kCompact;
+  if (name == "auto") return shared ? GoalStore::kDense : automatic_store(agents, cells);
   throw std::invalid_argument("goal_tables must be 'auto', 'dense' or 'compact', got '" + name + "'");
 }
 
@@ -129,6 +131,34 @@ NB_MODULE(_native, m) {
             return nb::make_tuple(tokens.to_numpy(), adjacency.to_numpy(), actions.to_numpy());
           },
           nb::arg("paths"), nb::arg("steps"));
+
+  m.def(
+      "tokenize_samples",
+      [](const Pairs<int16_t>& map_shape, const Column<uint8_t>& map_bits, const Column<int64_t>& map_ptr,
+         const Pairs<int16_t>& starts, const Pairs<int16_t>& goals, const Column<int64_t>& agent_ptr,
+         const Column<uint8_t>& moves, const Column<int64_t>& moves_ptr, const StepsArray& sample_instance,
+         const StepsArray& sample_t) {
+        const size_t instances = map_shape.shape(0), count = sample_instance.shape(0);
+        for (const auto* pointer : {&map_ptr, &agent_ptr, &moves_ptr})
+          if (pointer->shape(0) != instances + 1)
+            throw std::invalid_argument("a pointer array has " + std::to_string(pointer->shape(0)) +
+                                        " entries for " + std::to_string(instances) + " instances");
+        if (goals.shape(0) != starts.shape(0) || sample_t.shape(0) != count)
+          throw std::invalid_argument("goals and starts, sample_instance and sample_t must have equal lengths");
+        const PlanArrays plans{map_shape.data(), map_bits.data(), map_ptr.data(),  starts.data(),
+                               goals.data(),     agent_ptr.data(), moves.data(),   moves_ptr.data(),
+                               instances,        map_bits.shape(0), starts.shape(0), moves.shape(0)};
+        const size_t rows = sample_rows(plans, sample_instance.data(), sample_t.data(), count);
+        OutputArray<uint8_t> tokens({rows, kNumTokens});
+        OutputArray<int16_t> adjacency({rows, kNumSlots});
+        tokenize_samples(plans, sample_instance.data(), sample_t.data(), count, tokens.data(), adjacency.data());
+        return nb::make_tuple(tokens.to_numpy(), adjacency.to_numpy());
+      },
+      nb::arg("map_shape"), nb::arg("map_bits"), nb::arg("map_ptr"), nb::arg("starts"), nb::arg("goals"),
+      nb::arg("agent_ptr"), nb::arg("moves"), nb::arg("moves_ptr"), nb::arg("sample_instance"),
+      nb::arg("sample_t"),
+      "Tokens [R, 256] and adjacency [R, 13] of schema v2 samples from a shard's plan arrays "
+      "(storage.plans.PLAN_ARRAYS), one context per run of samples of an instance.");
 
   m.def(
       "_window_distances",

@@ -29,6 +29,13 @@ namespace tokenizer {
 
 enum class GoalStore { kDense, kCompact };
 
+// The store goal_tables="auto" picks without a shared table: dense (int32 tables, fastest)
+// while they take at most 64 MiB, else compact.
+inline GoalStore automatic_store(size_t agents, size_t cells) {
+  constexpr size_t kDenseBudgetBytes = size_t{64} << 20;
+  return agents * cells * sizeof(mapf::Dist) <= kDenseBudgetBytes ? GoalStore::kDense : GoalStore::kCompact;
+}
+
 class Context {
  public:
   // `shared` (optional) is a distance table for the same grid and goals, e.g. the expert's;

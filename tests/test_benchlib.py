@@ -1,4 +1,5 @@
-"""The benchmark scripts' verdicts against issue 16's targets: met or missed, by the right factor."""
+"""The benchmark helpers: the machine line (what tells two CPUs of one model name apart) and the
+verdicts against issue 16's targets (met or missed, by the right factor)."""
 
 import importlib.util
 import sys
@@ -45,3 +46,11 @@ def test_pipeline_judges_every_run_per_worker_and_per_cpu_second():
     assert "wait cap 0.2" in lines[0] and len(lines) == 3
     assert rows[0]["target"] == {"per_worker_second": "met (1.28x)", "per_cpu_second": "met (1.45x)"}
     assert rows[1]["target"] == {"per_worker_second": "missed 2.2x", "per_cpu_second": "missed 1.1x"}
+
+
+def test_the_machine_line_names_family_model_and_instruction_sets():
+    zen5 = {"cpu": "AMD EPYC", "cpu_family": "26", "cpu_model": "2", "isa": ["avx2", "avx512f"], "cores": 2}
+    assert benchlib.machine_text(zen5) == "AMD EPYC (family 26, model 2; avx2, avx512f), 2 cores"
+    assert benchlib.machine_text({"cpu": "unknown CPU", "cores": 2}) == "unknown CPU, 2 cores"  # no lscpu
+    here = benchlib.machine()
+    assert set(here["isa"]) <= set(benchlib.ISA_FLAGS) and here["cores"] >= 1
