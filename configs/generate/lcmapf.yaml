@@ -5,9 +5,13 @@
 #   pipeline generate --config configs/generate/lcmapf.yaml --address <head>:6379 --out /nfs/lcmapf
 #
 # The folder must be on a file system every Ray node sees. What it costs (measured, see
-# docs/benchmarks/pipeline.md): ~820 M agent rows; at this expert budget the pipeline makes
-# ~3,200 agent rows per CPU-second, ~1,000 once the 20 % wait cap has dropped its timesteps, so
-# ~230 core-hours (about 3.6 hours on a 64-core cluster); without the cap ~72 core-hours.
+# docs/benchmarks/pipeline.md): ~820 M agent rows; at this expert budget, 3,000 planner
+# iterations, the pipeline keeps ~2,550 agent rows per worker-second under the 20 % wait cap
+# (a quiet Intel Xeon; ~4,100 per CPU-second on an AMD EPYC family 26), so ~90 core-hours
+# (about 1.4 hours on a 64-core cluster). The budget was chosen by training a policy on each
+# budget's labels (docs/benchmarks/pipeline.md, "What the expert's budget buys"): 3,000 and
+# 10,000 iterations train policies that solve alike, 1,000 a worse one; 10,000 costs 2.8x the
+# solving. A dataset started with the earlier default continues with --set max_iterations=10000.
 # On disk: ~5,700 shards of 4,096 samples; the uncompressed webdataset tars ~310 GB (415 B per
 # agent row), the zarr shards of schema 2 (plans, the default) ~2.4 GB (3.2 B per row; schema 1's
 # tokens ~57 GB): docs/BENCHMARKS.md, "Paper scale".
@@ -18,7 +22,7 @@ samples: 23500000
 instances: null
 agents: [16, 24, 32, 48, 64]
 expert: lacam*
-max_iterations: 10000
+max_iterations: 3000
 time_limit: null
 max_episode_steps: 128
 max_wait_fraction: 0.2
