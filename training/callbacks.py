@@ -190,6 +190,11 @@ class ConsoleProgress(_OnOptimizerStep):
         self._bar = None
         print(self.summary(trainer), file=sys.stderr)
 
+    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+        if self._bar is not None:  # closed now, so its last redraw does not follow the error line
+            self._bar.close()
+            self._bar = None
+
     def summary(self, trainer: L.Trainer) -> str:
         step, total = trainer.global_step, trainer.max_steps
         minutes = (time.monotonic() - self._started) / 60

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import sys
 
 from mapf.cli_util import fail
+
+EXIT_FAILED = 1  # stopped by the machine (a full disk) after training began, not by bad input
 
 
 def _add_fit(sub: argparse._SubParsersAction) -> None:
@@ -42,7 +46,15 @@ def run_fit(args: argparse.Namespace) -> int:
               + (f": {target.reason})" if target.reason else ")"))
     else:
         print(f"run folder: {target.version_dir} (new run" + (f"; --resume auto: {target.reason})" if target.reason else ")"))
-    train(plan)
+    try:
+        train(plan)
+    except OSError as error:
+        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # Checkpoints are atomic (training.checkpoint_io): the one being written is dropped whole.
+        print(f"error: {error}; training stopped, the checkpoints written before are whole: free space "
+              "and run the same command with --resume auto", file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 

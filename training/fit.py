@@ -20,7 +20,8 @@ from storage.shards import check_present
 from training.callbacks import ClosedLoopSuccess, ConsoleProgress, LastCheckpoint, Throughput
 from training.data import ShardDataModule, dataset_identity
 from training.module import LCMAPFModule
-from training.runs import AtomicCheckpointIO, RunTarget, last_checkpoints, resolve_run
+from training.checkpoint_io import AtomicCheckpointIO
+from training.runs import Examined, RunTarget, newest_checkpoint, resolve_run, version_dirs
 from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint, check_compatible, read_checkpoint, run_metadata
 
 # What must agree between a checkpoint and the run that resumes it (the rest of the config,
@@ -55,7 +56,7 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
         raise FitError(f"dataset {' + '.join(data_path) if isinstance(data_path, list) else data_path}: {error}") from None
     metadata = run_metadata(config, manifest_id, schema_version)
     try:
-        target = resolve_run(config["run_dir"], config["name"], resume, lambda last: _why_not_resume(last, metadata))
+        target = resolve_run(config["run_dir"], config["name"], resume, lambda path: _examine(path, metadata))
     except FileNotFoundError as error:
         raise FitError(str(error)) from None
     if target.resume_from is not None:
@@ -66,28 +67,34 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
     return FitPlan(config, target, metadata, rows["train"], rows["val"])
 
 
-def _why_not_resume(last: Path, metadata: dict[str, Any]) -> str | None:
-    """Why `--resume auto` must not continue from this last.ckpt (None: it may): a finished run
-    is never extended silently, and only a run of the same data and network is continued."""
+def _examine(path: Path, metadata: dict[str, Any]) -> Examined:
+    """A checkpoint's step (None: it does not load) and why `--resume auto` must not continue
+    from it (None: it may): a finished run is never extended silently, and only a run of the
+    same data and network is continued."""
     try:
-        checkpoint = read_checkpoint(last)
-        saved = checkpoint.get(CHECKPOINT_KEY)
-        check_compatible(saved, metadata, str(last), RESUME_MUST_MATCH)
+        checkpoint = read_checkpoint(path)
     except IncompatibleCheckpoint as error:
-        return f"cannot be continued ({str(error).split(': ', 1)[-1]})"
-    step, planned = checkpoint.get("global_step", 0), saved["config"]["trainer"]["max_steps"]
-    return f"{FINISHED} (step {step} of {planned})" if step >= planned else None
+        return None, str(error).split(": ", 1)[-1]
+    step = int(checkpoint.get("global_step", 0))
+    saved = checkpoint.get(CHECKPOINT_KEY)
+    try:
+        check_compatible(saved, metadata, str(path), RESUME_MUST_MATCH)
+    except IncompatibleCheckpoint as error:
+        return step, f"cannot be continued ({str(error).split(': ', 1)[-1]})"
+    planned = saved["config"]["trainer"]["max_steps"]
+    return step, f"{FINISHED} (step {step} of {planned})" if step >= planned else None
 
 
 FINISHED = "finished"
 
 
 def finished_run(plan: FitPlan) -> Path | None:
-    """The last.ckpt of the newest finished run of this plan's name, data and network, if any
-    (what `--resume auto` passes over: a loop that re-runs a stage uses it instead)."""
-    for last in last_checkpoints(plan.config["run_dir"], plan.config["name"]):
-        if (_why_not_resume(last, plan.metadata) or "").startswith(FINISHED):
-            return last
+    """The final checkpoint of the newest finished run of this plan's name, data and network,
+    if any (what `--resume auto` passes over: a loop that re-runs a stage uses it instead)."""
+    for version_dir in version_dirs(plan.config["run_dir"], plan.config["name"]):
+        found, problem, _ = newest_checkpoint(version_dir / "checkpoints", lambda path: _examine(path, plan.metadata))
+        if found is not None and (problem or "").startswith(FINISHED):
+            return found
     return None
 
 

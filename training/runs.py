@@ -1,19 +1,21 @@
 """Run folders `RUN_DIR/<name>/version_<k>/` (TensorBoard logs + `checkpoints/`) and which
-checkpoint `--resume` continues from; checkpoints are written atomically."""
+checkpoint `--resume` continues from: the newest of a version that loads (checkpoints are
+written atomically, `training.checkpoint_io`, but a copy, a sync or a disk may still damage one)."""
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
-
-from lightning.pytorch.plugins.io import TorchCheckpointIO
-
-from mapf.io_util import atomic_path
+from typing import Callable
 
 _VERSION = re.compile(r"version_(\d+)")
+_PERIODIC = re.compile(r"step-(\d+)\.ckpt")  # ModelCheckpoint's `step-{step:08d}` files
 LAST = "last.ckpt"
+
+# What `--resume auto` learns of one checkpoint file: its optimizer step (None: it does not
+# load) and why the run must not continue from it (None: it may), or why it does not load.
+Examined = tuple[int | None, str | None]
 
 
 @dataclass(frozen=True)
@@ -41,19 +43,43 @@ def _versions(name_dir: Path) -> list[int]:
     return sorted(int(match.group(1)) for match in found if match)
 
 
-def last_checkpoints(run_dir: str | Path, name: str) -> list[Path]:
-    """The last.ckpt of every version of `name` that has one, newest version first."""
+def version_dirs(run_dir: str | Path, name: str) -> list[Path]:
+    """Every `version_<k>` folder of `name`, newest first."""
     name_dir = Path(run_dir) / name
-    found = (name_dir / f"version_{v}" / "checkpoints" / LAST for v in reversed(_versions(name_dir)))
-    return [path for path in found if path.is_file()]
+    return [name_dir / f"version_{v}" for v in reversed(_versions(name_dir))]
+
+
+def newest_checkpoint(checkpoint_dir: Path, examine: Callable[[Path], Examined]
+                      ) -> tuple[Path | None, str | None, list[str]]:
+    """(the checkpoint of the highest step in `checkpoint_dir` that loads, what `examine` said
+    against continuing from it, the files passed over and why). last.ckpt is read first; a
+    `step-N.ckpt` only when N is above every step read so far, so a healthy run costs one read."""
+    periodic = sorted(((int(m.group(1)), p) for p in checkpoint_dir.glob("step-*.ckpt")
+                       if (m := _PERIODIC.fullmatch(p.name))), reverse=True)
+    last = checkpoint_dir / LAST
+    candidates: list[tuple[int | None, Path]] = [(None, last)] if last.is_file() else []
+    candidates += periodic
+    best: tuple[Path, int, str | None] | None = None
+    skipped = []
+    for named_step, path in candidates:
+        if best is not None and named_step is not None and named_step <= best[1]:
+            break
+        step, problem = examine(path)
+        if step is None:
+            skipped.append(f"{path.name}: {problem}")
+            continue
+        if best is not None:
+            skipped.append(f"{best[0].name}: step {best[1]}, {path.name} is newer")
+        best = (path, step, problem)
+    return (best[0], best[2], skipped) if best else (None, None, skipped)
 
 
 def resolve_run(run_dir: str | Path, name: str, resume: str | None,
-                why_not_resume: Callable[[Path], str | None] = lambda _: None) -> RunTarget:
+                examine: Callable[[Path], Examined] = lambda _: (0, None)) -> RunTarget:
     """`resume`: None = new version; a path = that checkpoint (its own version folder when it
     lies in one of this run's, else a new version); "auto" = the newest version of `name` whose
-    last.ckpt `why_not_resume` accepts (it returns None, or why not: finished, another config),
-    else a new version. The target's `reason` says which runs auto passed over and why."""
+    newest checkpoint that loads `examine` accepts (no problem: not finished, same config), else
+    a new version. The target's `reason` says which runs and files auto passed over and why."""
     name_dir = Path(run_dir) / name
     versions = _versions(name_dir)
 
@@ -66,10 +92,13 @@ def resolve_run(run_dir: str | Path, name: str, resume: str | None,
     if resume == "auto":
         passed_over = []
         for version in reversed(versions):
-            last = target(version, None).last_checkpoint
-            problem = why_not_resume(last) if last.is_file() else "was stopped before its first checkpoint"
-            if problem is None:
-                return target(version, last, f"the newest unfinished run of {name!r} with this config")
+            found, problem, skipped = newest_checkpoint(target(version, None).checkpoint_dir, examine)
+            if found is not None and problem is None:
+                reason = f"the newest unfinished run of {name!r} with this config"
+                return target(version, found, "; ".join([reason, *(f"skipped {s}" for s in skipped)]))
+            if found is None:
+                problem = (f"has no checkpoint that loads ({'; '.join(skipped)})" if skipped
+                           else "was stopped before its first checkpoint")
             passed_over.append(f"version_{version} {problem}")
         return target(fresh.version, None, "; ".join(passed_over) or f"no earlier run of {name!r}")
     path = Path(resume)
@@ -80,14 +109,3 @@ def resolve_run(run_dir: str | Path, name: str, resume: str | None,
     if path.resolve().parent.name == "checkpoints" and match and version_dir.parent == name_dir.resolve():
         return target(int(match.group(1)), path)
     return target(fresh.version, path)
-
-
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """Writes each checkpoint to a temporary name and renames it: a kill never leaves a
-    truncated file under a checkpoint's name."""
-
-    def save_checkpoint(self, checkpoint: dict[str, Any], path: str | Path, storage_options: Any = None) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as temporary:
-            super().save_checkpoint(checkpoint, temporary, storage_options)
