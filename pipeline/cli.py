@@ -49,8 +49,11 @@ def _add_generate_flags(p: argparse.ArgumentParser) -> None:
     budget.add_argument("--max-iterations", default=None, metavar="K",
                         help=f"expert budget in planner iterations, deterministic (default: {DEFAULTS.max_iterations})")
     budget.add_argument("--time-limit", default=None, metavar="S", help="expert budget in wall-clock seconds instead")
-    flag("--max-episode-steps", "drop plans longer than this", metavar="T")
-    flag("--max-wait-fraction", "cap on the share of wait actions per instance", metavar="F")
+    flag("--max-episode-steps", "the episode length: longer plans are dropped or cut (--too-long)", metavar="T")
+    flag("--too-long", "a plan longer than the episode: drop, or cut (its first --max-episode-steps steps kept)")
+    flag("--max-wait-fraction", "cap on the share of wait actions (per instance, or pooled)", metavar="F")
+    flag("--wait-cap-scope", "the wait cap's scope: instance, or pooled over several instances' timesteps")
+    flag("--wait-cap-pool", "pooled: the timesteps a pool gathers before the cap applies", metavar="N")
     flag("--format", "shard formats: zarr, webdataset", metavar="F,F")
     flag("--schema", "storage schema: 1 (tokens) or 2 (plans, tokens regenerated on read)", metavar="V")
     flag("--shard-size", "samples per shard", metavar="N")
@@ -82,6 +85,20 @@ def build_parser() -> argparse.ArgumentParser:
     rel.add_argument("--stuck", type=int, default=0, metavar="S",
                      help="also a relabel point as soon as an agent off its goal has not moved for S steps "
                           "(1..5; default: 0, off)")
+    rel.add_argument("--mode", default="periodic", metavar="M",
+                     help="periodic (the expert every K policy steps, above) or ddg (the authors' DDG: the window "
+                          "of the largest makespan jump) (default: periodic)")
+    rel.add_argument("--window", type=int, default=16, metavar="W",
+                     help="ddg: steps between the fast expert's solves (default: 16)")
+    rel.add_argument("--jump", type=int, default=3, metavar="J",
+                     help="ddg: relabel the worst window when its makespan jump exceeds J (default: 3)")
+    rel.add_argument("--expert-steps", type=int, default=32, metavar="N",
+                     help="ddg: expert steps written and played from the window's start (default: 32)")
+    rel.add_argument("--fast-iterations", type=int, default=400, metavar="K",
+                     help="ddg: the fast expert's budget in planner iterations (default: 400)")
+    rel.add_argument("--share", type=float, default=None, metavar="F",
+                     help="share of every training batch this dataset takes beside datasets without one "
+                          "(the authors' DDG: 0.25; default: none, read as one stream with the others)")
     choice = rel.add_mutually_exclusive_group()
     choice.add_argument("--sample", dest="sample", action="store_true", default=True,
                         help="the policy samples its actions (default)")
@@ -131,7 +148,10 @@ def run_relabel(args: argparse.Namespace) -> int:
     from pipeline.relabel import RelabelSettings
 
     try:
-        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample, args.stuck)
+        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample, args.stuck,
+                                          mode=args.mode, window=args.window, jump=args.jump,
+                                          expert_steps=args.expert_steps, fast_iterations=args.fast_iterations,
+                                          share=args.share)
     except ConfigError as e:
         fail(str(e))
     return _run(args, relabel=settings)

@@ -48,6 +48,8 @@ def _map_params(value: Any) -> dict[str, dict[str, Any]]:
 
 
 POSITIVE = integer(minimum=1)
+TOO_LONG = ("drop", "cut")  # what becomes of a plan longer than max_episode_steps
+WAIT_CAP_SCOPES = ("instance", "pooled")
 NAMES = list_of(text(), unique=True)
 
 
@@ -66,8 +68,14 @@ class GenerateConfig:
     # quality, see docs/benchmarks/pipeline.md) or wall-clock seconds.
     max_iterations: int | None = checked(10000, integer(minimum=1, optional=True))
     time_limit: float | None = checked(None, number(0.0, low_open=True, optional=True))
-    max_episode_steps: int = checked(128, POSITIVE)  # plans longer than this are dropped
+    max_episode_steps: int = checked(128, POSITIVE)  # the episode length; a longer plan: see too_long
+    too_long: str = checked("drop", choice(TOO_LONG, what="too_long"))  # a longer plan is dropped, or cut
+    # (its first max_episode_steps steps kept: LC-MAPF's authors, whose episodes end at 256 steps)
     max_wait_fraction: float | None = checked(None, number(0.0, 1.0, low_open=True, optional=True))  # wait cap
+    # The cap's scope: each instance alone, or pooled over the timesteps of the instances a shard
+    # task solves, `wait_cap_pool` at a time (the authors' buffer of >= 2,000 timesteps)
+    wait_cap_scope: str = checked("instance", choice(WAIT_CAP_SCOPES, what="wait_cap_scope"))
+    wait_cap_pool: int = checked(2000, POSITIVE)  # timesteps a pool gathers before the cap applies
     format: tuple[str, ...] = checked(FORMATS, list_of(choice(FORMATS, what="format"), unique=True))
     schema: int = checked(2, choice(SCHEMAS, what="storage schema"))  # 2 plans (~3 B per agent row), 1 tokens
     shard_size: int = checked(512, POSITIVE)  # samples per shard (with `samples`)
@@ -98,7 +106,8 @@ class GenerateConfig:
         """The fields that decide the dataset, as plain JSON values; `schema` is stored as
         "schema_version", the key datasets made before schema 2 carry (so their hash holds)."""
         values = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
-                  if f.name not in RUN_FIELDS and f.name != "schema"}
+                  if f.name not in RUN_FIELDS and f.name != "schema"
+                  and not (f.name in LATER_FIELDS and getattr(self, f.name) == f.default)}
         values["schema_version"] = self.schema
         return values
 
@@ -113,6 +122,9 @@ class GenerateConfig:
 
 
 RUN_FIELDS = frozenset({"out", "workers", "address", "retries"})
+# Content fields added after datasets were made: absent from content() at their default, so
+# that those datasets keep their config (and its hash) and resume.
+LATER_FIELDS = frozenset({"too_long", "wait_cap_scope", "wait_cap_pool"})
 FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(GenerateConfig))
 SCHEMA = dataclass_schema(GenerateConfig)
 

@@ -56,6 +56,12 @@ RECIPE = "policy.json"
 # Where and how fast, and how far (no stage's result depends on how many rounds follow it): a
 # re-run may change these; more rounds extend a finished loop.
 RUN_SETTINGS = ("out", "workers", "threads", "rounds")
+RELABEL_MODES = ("periodic", "ddg")
+# Settings added after loops were run: left out of the identity at their defaults, so that those
+# loops keep theirs and resume.
+DDG_KEYS = ("mode", "window", "jump", "expert_steps", "fast_iterations", "share")  # RelabelSettings.create's
+LATER_SETTINGS = ("relabel.mode", "relabel.window", "relabel.jump", "relabel.expert_steps",
+                  "relabel.fast_iterations", "relabel.share")
 
 
 def _overrides(value: Any) -> list[str]:
@@ -102,6 +108,17 @@ SCHEMA: dict[str, Setting] = {
     "relabel.horizon": Setting(4, integer(minimum=1)),
     "relabel.stuck": Setting(0, integer(minimum=0, maximum=5)),
     "relabel.sample": Setting(True, boolean()),
+    # `periodic` (every / horizon / stuck above) or `ddg`, the authors' DDG: the policy plays the
+    # whole episode, the fast expert (fast_iterations) solves from every `window`-th step, and the
+    # window of the largest makespan jump (if above `jump`) gets `expert_steps` expert steps.
+    "relabel.mode": Setting("periodic", choice(RELABEL_MODES, what="relabel mode")),
+    "relabel.window": Setting(16, integer(minimum=1)),
+    "relabel.jump": Setting(3, integer(minimum=0)),
+    "relabel.expert_steps": Setting(32, integer(minimum=1)),
+    "relabel.fast_iterations": Setting(400, integer(minimum=1)),
+    # The relabelled data's share of every batch of a fit that also reads expert data
+    # (`round.mode: aggregate`; the authors' DDG: 0.25); None: one stream with the rest.
+    "relabel.share": Setting(None, number(0.0, 1.0, low_open=True, high_open=True, optional=True)),
     # Checkpoint selection on generated held-out instances.
     "select.candidates": Setting(3, integer(minimum=1)),  # checkpoints per fit, evenly spaced
     "select.map_types": Setting(("random", "mazes"), _map_types),
@@ -150,7 +167,8 @@ class Plan:
     def identity(self) -> str:
         """The hash of every setting that decides the loop's results (not where or how fast); the
         starting policy counts by its content, wherever it lies."""
-        content = {k: list(v) if isinstance(v, tuple) else v for k, v in self.values.items() if k not in RUN_SETTINGS}
+        content = {k: list(v) if isinstance(v, tuple) else v for k, v in self.values.items() if k not in RUN_SETTINGS
+                   and not (k in LATER_SETTINGS and v == SCHEMA[k].default)}
         if self["init.checkpoint"] is not None:
             content["init.checkpoint"] = _file_sha256(_init_checkpoint_path(self.values))
         return hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -165,6 +183,8 @@ def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> 
     out = Path(values["out"])
     if values["init.checkpoint"] is not None:
         _init_checkpoint_path(values)
+    if values["relabel.share"] is not None and values["round.mode"] != "aggregate":
+        raise values.error("relabel.share", "applies to round.mode aggregate (a share of batches beside the expert data)")
     if values["round.window"] > 1 and values["round.mode"] != "fine_tune":
         raise values.error("round.window", "applies to round.mode fine_tune (aggregate fits on every dataset)")
     expert = None
@@ -364,7 +384,8 @@ class Loop:
         config = self._generate_config(f"round_{k}/relabel", dataclasses.replace(
             plan.relabel, out=str(out), seed=plan.relabel.seed + 1000 * k))
         settings = RelabelSettings.create(checkpoint, plan["relabel.every"], plan["relabel.horizon"],
-                                          plan["relabel.sample"], plan["relabel.stuck"])
+                                          plan["relabel.sample"], plan["relabel.stuck"],
+                                          **{key: plan[f"relabel.{key}"] for key in DDG_KEYS})
         _generate(config, settings)
         return {"path": str(out), "checkpoint": checkpoint}
 

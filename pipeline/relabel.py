@@ -13,6 +13,15 @@ where it got to. One episode, for every instance a shard task draws:
        move history, the labels are the expert's moves; those steps are played
     -> the policy plays on ... until every agent is on its goal or the episode ends.
 
+That is `mode: periodic`. `mode: ddg` is the authors' DDG (MAPF-GPT-DDG's finetuning/): the
+policy plays the whole episode; a fast expert (`fast_iterations`) solves from every `window`-th
+step; the window whose end raises the fast expert's makespan the most over its start's is
+relabelled when that jump exceeds `jump`: the expert (the dataset's budget) solves from the
+window's start, and its first `expert_steps` steps become samples (played from there, with the
+policy's own history in the tokens), repeats of a sample before dropped by their hash.
+`share` (either mode) asks a training run that reads the dataset beside datasets without one
+to give it that share of every batch (training/data.py), the authors' <= 25 %.
+
 An episode is one plan of the shard (schema 1 stores its tokens, schema 2 the plan itself).
 Instances, seeds, the wait cap, shards, the manifest and resuming are those of
 `pipeline generate`; the checkpoint's SHA-256 and these settings are part of the dataset config.
@@ -20,6 +29,7 @@ Instances, seeds, the wait cap, shards, the manifest and resuming are those of
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from dataclasses import dataclass
@@ -31,13 +41,16 @@ import numpy as np
 import mapf
 import storage
 from pipeline.config import ConfigError, GenerateConfig
-from pipeline.filters import WAIT
+from pipeline.filters import WAIT, distinct_samples
 from pipeline.seeds import InstanceSeeds
-from pipeline.shard_task import count_kept, draw_instance, kept_timesteps, solve
+from pipeline.shard_task import DrawnInstance, Episode, draw_instance, solve, write_alone
 from pipeline.stats import ShardStats
+from storage.plans import Plan, tokenize
 from storage.writer import file_sha256
 from evaluation.cli import checkpoint_problem
 from evaluation.episode import HISTORY_LENGTH, empty_history, push_history
+
+MODES = ("periodic", "ddg")
 
 
 @dataclass(frozen=True)
@@ -46,21 +59,37 @@ class RelabelSettings:
 
     checkpoint: str  # absolute path (workers may run elsewhere)
     checkpoint_sha256: str
-    every: int = 4  # policy steps between relabel points
-    horizon: int = 4  # expert steps kept (and played) from each point
+    every: int = 4  # periodic: policy steps between relabel points
+    horizon: int = 4  # periodic: expert steps kept (and played) from each point
     sample: bool = True  # the policy samples its actions (else argmax)
-    stuck: int = 0  # > 0: a relabel point also as soon as an agent off its goal has not moved for this many steps
+    stuck: int = 0  # periodic, > 0: a relabel point also as soon as an agent off its goal has not moved this long
     compile: bool = False  # torch.compile the policy (decided by the driver from the episodes per worker)
+    mode: str = "periodic"  # or "ddg"
+    window: int = 16  # ddg: steps between the fast expert's solves (the authors' steps_delta)
+    jump: int = 3  # ddg: a window is relabelled when its makespan jump exceeds this (diff_threshold)
+    expert_steps: int = 32  # ddg: expert steps kept (and played) from the window's start (steps_saved)
+    fast_iterations: int = 400  # ddg: the fast expert's budget in planner iterations
+    share: float | None = None  # of every training batch, beside datasets without a share (None: plain)
 
     @classmethod
-    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool,
-               stuck: int = 0) -> "RelabelSettings":
-        """Checked settings: ConfigError (exit 2) for a missing or unusable checkpoint or bad counts."""
-        for name, value in (("--every", every), ("--horizon", horizon)):
+    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool, stuck: int = 0,
+               **ddg: Any) -> "RelabelSettings":
+        """Checked settings: ConfigError (exit 2) for a missing or unusable checkpoint or bad
+        values. `ddg`: mode, window, jump, expert_steps, fast_iterations, share."""
+        for name, value in (("--every", every), ("--horizon", horizon), ("--window", ddg.get("window", 16)),
+                            ("--expert-steps", ddg.get("expert_steps", 32)),
+                            ("--fast-iterations", ddg.get("fast_iterations", 400))):
             if value < 1:
                 raise ConfigError(f"{name} must be at least 1, got {value}")
         if not 0 <= stuck <= HISTORY_LENGTH:
             raise ConfigError(f"--stuck must be in 0..{HISTORY_LENGTH} (the steps a history holds), got {stuck}")
+        if ddg.get("mode", "periodic") not in MODES:
+            raise ConfigError(f"--mode must be one of {', '.join(MODES)}, got {ddg['mode']!r}")
+        if ddg.get("jump", 3) < 0:
+            raise ConfigError(f"--jump must be at least 0, got {ddg['jump']}")
+        share = ddg.get("share")
+        if share is not None and not 0 < share < 1:
+            raise ConfigError(f"--share must be between 0 and 1 (exclusive), got {share}")
         from training.policy import checkpoint_file
 
         path = checkpoint_file(checkpoint).absolute()
@@ -72,14 +101,22 @@ class RelabelSettings:
             load_checkpoint(str(path))
         except Exception as error:  # any reason it cannot be loaded: one line, before any work
             raise ConfigError(f"--checkpoint {checkpoint_problem(str(path), error)}") from None
-        return cls(str(path), file_sha256(path), every, horizon, sample, stuck)
+        return cls(str(path), file_sha256(path), every, horizon, sample, stuck, **ddg)
 
     def content(self) -> dict[str, Any]:
-        """The settings that decide the data (the checkpoint by its bytes, not its path)."""
-        content = {"checkpoint_sha256": self.checkpoint_sha256, "every": self.every, "horizon": self.horizon,
-                   "sample": self.sample}
-        if self.stuck:  # absent when off, so that datasets made before the option keep their config
-            content["stuck"] = self.stuck
+        """The settings that decide the data (the checkpoint by its bytes, not its path); those
+        added later are absent at their defaults, so that datasets made before them keep their
+        config."""
+        content: dict[str, Any] = {"checkpoint_sha256": self.checkpoint_sha256, "sample": self.sample}
+        if self.mode == "ddg":
+            content.update(mode=self.mode, window=self.window, jump=self.jump, expert_steps=self.expert_steps,
+                           fast_iterations=self.fast_iterations)
+        else:
+            content.update(every=self.every, horizon=self.horizon)
+            if self.stuck:
+                content["stuck"] = self.stuck
+        if self.share is not None:
+            content["share"] = self.share
         return content
 
     def is_stuck(self, positions: np.ndarray, history: np.ndarray, goals: np.ndarray) -> bool:
@@ -89,9 +126,9 @@ class RelabelSettings:
         unmoved = (history[:, -self.stuck:] == WAIT).all(axis=1)
         return bool((unmoved & (positions != goals).any(axis=1)).any())
 
-    def instance_maker(self) -> Callable[..., int]:
-        """`make_instance` of a shard task, for relabelling (see `pipeline.shard_task.run_shard`)."""
-        return functools.partial(relabel_instance, settings=self)
+    def episode_maker(self) -> Callable[..., Episode | None]:
+        """A shard task's episode maker (see `pipeline.shard_task.run_shard`), for relabelling."""
+        return functools.partial(ddg_episode if self.mode == "ddg" else periodic_episode, settings=self)
 
 
 @functools.lru_cache(maxsize=2)
@@ -105,6 +142,137 @@ def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
     return ModelPolicy(load_checkpoint(checkpoint, compile=compile), sample=sample)
 
 
+class _Play:
+    """One episode in mapf.Simulator: positions, move history and every executed move."""
+
+    def __init__(self, drawn: DrawnInstance, seed: int, settings: RelabelSettings) -> None:
+        instance = drawn.instance
+        self.player = _policy(settings.checkpoint, settings.sample, settings.compile)
+        self.player.reset(instance, seed)
+        self.sim = mapf.Simulator(instance.grid, instance.starts, instance.goals,
+                                  max_episode_steps=instance.max_episode_steps)
+        self.positions, self.history = instance.starts.copy(), empty_history(instance.agents)
+        self.played: list[np.ndarray] = []
+
+    def step(self, actions: np.ndarray) -> np.ndarray:
+        after = np.asarray(self.sim.step(actions), dtype=np.int64)
+        moves = mapf.moves_between(self.positions, after)
+        self.positions, self.history = after, push_history(self.history, moves)
+        self.played.append(moves)
+        return moves
+
+    def policy_step(self) -> np.ndarray:
+        return self.step(np.asarray(self.player.act(self.positions, self.history), dtype=np.int64))
+
+    def expert_steps(self, paths: np.ndarray, count: int, seed: int) -> list[int]:
+        """Play the first `count` steps of an expert plan (fewer when the episode ends); the
+        steps they were played at."""
+        steps = []
+        for j in range(min(count, len(paths) - 1)):
+            if self.sim.done:
+                break
+            steps.append(self.sim.t)
+            labels = mapf.moves_between(paths[j], paths[j + 1])
+            if not np.array_equal(self.step(labels.astype(np.int64)), labels):
+                raise RuntimeError(f"instance seed {seed}: the simulator changed a collision-free expert step")
+        return steps
+
+    def moves(self) -> np.ndarray:
+        return np.stack(self.played).astype(np.uint8)
+
+
+def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
+                     stats: ShardStats, *, settings: RelabelSettings) -> Episode | None:
+    """Play one instance with the policy, the expert taking over `horizon` steps after every
+    `every` policy steps (or once an agent is `stuck`); None when nothing was relabelled.
+
+    The episode's moves are the policy's and the expert's; the relabelled steps are its
+    candidate samples (their label is the expert's move, which is the move played), each with
+    the row of the expert's plan from its relabel point."""
+    drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
+    if drawn is None:
+        return None
+    t0, expert_before = time.perf_counter(), stats.expert_seconds
+    play = _Play(drawn, seeds.expert_seed, settings)
+    labelled: list[int] = []  # every relabelled step
+    points: list[int] = []  # the relabel point (index into rows) of each
+    rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
+    while not play.sim.done:
+        for _ in range(settings.every):
+            if play.sim.done:
+                break
+            play.policy_step()
+            if settings.is_stuck(play.positions, play.history, drawn.instance.goals):
+                break
+        if play.sim.done:
+            break
+        solution = solve(drawn, play.positions, config, seeds.expert_seed + 1 + len(rows), stats)
+        if not solution.solved:
+            continue  # no plan from here within the budget: the policy plays on
+        rows.append(drawn.row(solution))
+        steps = play.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.horizon, seeds.seed)
+        labelled += steps
+        points += [len(rows) - 1] * len(steps)
+    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
+    if not labelled:
+        return None
+    return Episode(drawn, play.moves(), np.asarray(labelled, np.int64), rows, np.asarray(points, np.int64))
+
+
+def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
+                stats: ShardStats, *, settings: RelabelSettings) -> Episode | None:
+    """DDG on one instance: the policy plays the whole episode; the window with the largest
+    makespan jump of the fast expert, if above `jump`, is replayed with the expert's first
+    `expert_steps` steps from its start (repeated samples dropped); None when no window is
+    relabelled (counted: no_jump, or unsolved)."""
+    drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
+    if drawn is None:
+        return None
+    t0, expert_before = time.perf_counter(), stats.expert_seconds
+    play = _Play(drawn, seeds.expert_seed, settings)
+    trajectory = [play.positions]
+    while not play.sim.done:
+        play.policy_step()
+        trajectory.append(play.positions)
+    if not play.played:
+        return None  # every agent started on its goal
+    policy_moves = play.moves()
+    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
+
+    # The fast expert's makespan from every window's start, counted from the episode's start
+    # (a plan that ends past the episode, or none, counts as the episode's length, as the
+    # authors' truncated episodes do).
+    limit = drawn.instance.max_episode_steps
+    fast = dataclasses.replace(config, max_iterations=settings.fast_iterations, time_limit=None)
+    makespans = []
+    for k, t in enumerate(range(0, len(policy_moves), settings.window)):
+        solution = solve(drawn, trajectory[t], fast, seeds.expert_seed + 1 + k, stats)
+        makespans.append(min(t + int(solution.makespan), limit) if solution.solved else limit)
+    jumps = np.diff(makespans)
+    if len(jumps) == 0 or jumps.max() <= settings.jump:
+        stats.no_jump += 1
+        return None
+    start = settings.window * int(np.argmax(jumps))  # the first window of the largest jump
+
+    solution = solve(drawn, trajectory[start], config, seeds.expert_seed, stats)
+    if not solution.solved:
+        return None
+    t1, expert_before = time.perf_counter(), stats.expert_seconds
+    replay = _Play(drawn, seeds.expert_seed, settings)  # the policy's steps up to the window, replayed
+    for moves in policy_moves[:start]:
+        replay.step(moves.astype(np.int64))
+    steps = np.asarray(replay.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.expert_steps,
+                                           seeds.seed), dtype=np.int64)
+    moves = replay.moves()
+    instance = drawn.instance
+    obs, adj = tokenize(Plan(instance.grid.obstacles, instance.starts, instance.goals, moves), steps)
+    distinct = distinct_samples(obs, adj)
+    stats.duplicates += len(steps) - len(distinct)
+    stats.policy_seconds += time.perf_counter() - t1 - (stats.expert_seconds - expert_before)
+    steps = steps[distinct]
+    return Episode(drawn, moves, steps, [drawn.row(solution)], np.zeros(len(steps), np.int64))
+
+
 def relabel_instance(
     writer: storage.ShardWriter,
     map_type: str,
@@ -116,81 +284,11 @@ def relabel_instance(
     *,
     settings: RelabelSettings,
 ) -> int:
-    """Play one instance with the policy, relabel it, filter and write; return the samples written.
+    """Play, relabel, cap (this episode alone) and write one instance; the samples written.
 
     The episode is written as one plan (`ShardWriter.add_plan`): its executed moves, the
-    policy's and the expert's, and the relabelled steps as the kept ones (their label is the
-    expert's move, which is the move played). Its instance row sums the costs of the expert's
-    plans from the kept relabel points (and their lower bounds, so SoC / LB stays a ratio).
-    """
-    drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
-    if drawn is None:
-        return 0
-    t0 = time.perf_counter()
-    player = _policy(settings.checkpoint, settings.sample, settings.compile)
-    instance = drawn.instance
-    player.reset(instance, seeds.expert_seed)
-    sim = mapf.Simulator(instance.grid, instance.starts, instance.goals, max_episode_steps=instance.max_episode_steps)
-    positions, history = instance.starts.copy(), empty_history(instance.agents)
-    played: list[np.ndarray] = []  # the executed moves of every step
-    labelled: list[tuple[int, int]] = []  # (step, relabel point) of every relabelled step
-    rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
-
-    def play(actions: np.ndarray) -> np.ndarray:
-        nonlocal positions, history
-        after = np.asarray(sim.step(actions), dtype=np.int64)
-        moves = mapf.moves_between(positions, after)
-        positions, history = after, push_history(history, moves)
-        played.append(moves)
-        return moves
-
-    expert_before = stats.expert_seconds
-    while not sim.done:
-        for _ in range(settings.every):
-            if sim.done:
-                break
-            play(np.asarray(player.act(positions, history), dtype=np.int64))
-            if settings.is_stuck(positions, history, instance.goals):
-                break
-        if sim.done:
-            break
-        solution = solve(drawn, positions, config, seeds.expert_seed + 1 + len(rows), stats)
-        if not solution.solved:
-            continue  # no plan from here within the budget: the policy plays on
-        rows.append(drawn.row(solution))
-        paths = np.asarray(solution.paths, dtype=np.int64)
-        for j in range(min(settings.horizon, len(paths) - 1)):
-            if sim.done:
-                break
-            labelled.append((sim.t, len(rows) - 1))
-            labels = mapf.moves_between(paths[j], paths[j + 1])
-            if not np.array_equal(play(labels.astype(np.int64)), labels):
-                raise RuntimeError(f"instance seed {seeds.seed}: the simulator changed a collision-free expert step")
-    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
-    if not labelled:
-        return 0
-
-    t1 = time.perf_counter()
-    moves = np.stack(played).astype(np.uint8)
-    steps = np.array([t for t, _ in labelled])
-    keep = steps[kept_timesteps(moves[steps], config, sample_budget, seeds, stats)]
-    if len(keep) == 0:
-        return 0
-    kept = set(keep.tolist())
-    points = sorted({point for t, point in labelled if t in kept})
-    writer.add_plan(instance.grid.obstacles, instance.starts, instance.goals, moves, moves, keep,
-                    _episode_row([rows[k] for k in points]))
-    stats.write_seconds += time.perf_counter() - t1
-    count_kept(drawn, moves[keep], stats)
-    stats.soc += sum(rows[k]["cost"] for k in points)
-    stats.lower_bound += sum(rows[k]["lower_bound"] for k in points)
-    return len(keep)
-
-
-def _episode_row(points: list[dict[str, Any]]) -> dict[str, Any]:
-    """One instance row for an episode, from the rows of its kept relabel points."""
-    row = dict(points[0])
-    row.update(cost=sum(p["cost"] for p in points), lower_bound=sum(p["lower_bound"] for p in points),
-               makespan=max(p["makespan"] for p in points), solve_ms=sum(p["solve_ms"] for p in points),
-               optimal=all(p["optimal"] for p in points))
-    return row
+    policy's and the expert's, and the relabelled steps as the kept ones. Its instance row sums
+    the costs of the expert's plans from the kept relabel points (and their lower bounds, so
+    SoC / LB stays a ratio)."""
+    episode = settings.episode_maker()(map_type, seeds, config, benchmark_hashes, stats)
+    return write_alone(writer, episode, config, sample_budget, stats)

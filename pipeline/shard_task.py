@@ -2,15 +2,19 @@
 
 Plain Python (the driver wraps it in a Ray task), so it runs and is tested without Ray.
 Instances are drawn one after another from the shard's seed sequence (attempt 0, 1, 2, ...);
-each is solved by the expert, its moves filtered (wait cap), and its plan written with
-ShardWriter.add_plan, which tokenizes the kept steps where the shard stores tokens (schema 1,
-or webdataset records) and nothing for schema 2 in zarr alone; this goes on until the shard
-holds its target of samples or kept instances. The last instance of a samples shard is
-subsampled to land exactly on the target.
+each is solved by the expert (a plan longer than the episode is dropped or cut: `too_long`),
+its moves go through the wait cap (each instance alone, or pooled with the next instances of
+the task until the pool holds `wait_cap_pool` timesteps: `wait_cap_scope`), and its plan is
+written with ShardWriter.add_plan, which tokenizes the kept steps where the shard stores tokens
+(schema 1, or webdataset records) and nothing for schema 2 in zarr alone; this goes on until
+the shard holds its target of samples or kept instances. The last instance of a samples shard
+is subsampled to land exactly on the target; the rest of a pool is then left unwritten.
+Everything follows from the shard's seeds, so a shard is the same whenever it is made.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import time
 from dataclasses import dataclass
@@ -24,7 +28,7 @@ import mapf
 import storage
 from pipeline.config import GenerateConfig
 from pipeline.faults import Fault, InjectedFault
-from pipeline.filters import balanced_timesteps, subsample_timesteps
+from pipeline.filters import pooled_timesteps, subsample_timesteps
 from pipeline.shard_plan import ShardSpec
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.stats import ShardStats
@@ -83,28 +87,37 @@ def run_shard(job: ShardJob, benchmark_hashes: frozenset[str]) -> dict[str, Any]
     discard_leftovers(job.dataset_dir, spec.name)
     writer = storage.ShardWriter(job.dataset_dir, spec.name, formats=config.format, attrs=job.shard_attrs,
                                  schema_version=config.schema)
-    make = make_instance if job.relabel is None else job.relabel.instance_maker()
+    make = expert_episode if job.relabel is None else job.relabel.episode_maker()
+    pool = WaitCapPool(config)
     try:
         collected = 0  # samples or kept instances, as spec.unit says
-        attempt = draws_since_keep = 0
+        attempt = dropped_in_a_row = 0
         while collected < spec.target:
             if stop_flag(job.dataset_dir).exists():
                 raise ShardStopped(spec.name)
-            if draws_since_keep >= MAX_DRAWS_WITHOUT_KEEP:
+            if dropped_in_a_row >= MAX_DRAWS_WITHOUT_KEEP:
                 raise ShardStalled(
-                    f"shard {spec.name} (dataset seed {config.seed}): {draws_since_keep} instances in a row "
+                    f"shard {spec.name} (dataset seed {config.seed}): {dropped_in_a_row} instances in a row "
                     f"were dropped ({_drop_reasons(stats)}); raise the expert budget or lower the agent counts"
                 )
             seeds = InstanceSeeds.from_seed(instance_seed(config.seed, spec.map_type, spec.shard_id, attempt))
             attempt += 1
-            draws_since_keep += 1
-            samples_left = spec.target - collected if spec.unit == "samples" else None
-            written = make(writer, spec.map_type, seeds, config, benchmark_hashes, samples_left, stats)
-            if written:
+            episode = make(spec.map_type, seeds, config, benchmark_hashes, stats)
+            if episode is None:
+                dropped_in_a_row += 1
+                continue
+            for episode, keep in pool.add(episode, stats):  # in the pool until it is full (scope pooled)
+                if collected >= spec.target:
+                    break  # the shard is full: the rest of the pool is not written
+                samples_left = spec.target - collected if spec.unit == "samples" else None
+                written = write_capped(writer, episode, keep, samples_left, stats)
+                if not written:
+                    dropped_in_a_row += 1
+                    continue
                 if collected == 0 and job.fault is not None:
                     job.fault.strike()  # after the first instance: a crash leaves a half-written shard
                 collected += written if spec.unit == "samples" else 1
-                draws_since_keep = 0
+                dropped_in_a_row = 0
         t0 = time.perf_counter()
         entry = dict(writer.close())
         stats.write_seconds += time.perf_counter() - t0
@@ -191,58 +204,112 @@ def solve(drawn: DrawnInstance, starts: np.ndarray, config: GenerateConfig, seed
     return solution
 
 
-def make_instance(
-    writer: storage.ShardWriter,
-    map_type: str,
-    seeds: InstanceSeeds,
-    config: GenerateConfig,
-    benchmark_hashes: frozenset[str],
-    sample_budget: int | None,
-    stats: ShardStats,
-) -> int:
-    """Draw, solve, filter and write one instance; return the samples written (0 = dropped).
+@dataclass(frozen=True)
+class Episode:
+    """One instance's plan before the wait cap. `steps`: the rising timesteps that may become
+    samples (their labels are the moves played, the expert's); `rows`: the instance-table row of
+    each expert solution they come from, `step_rows[i]` the one of steps[i]."""
 
-    The stats' tokenizer_seconds cover the moves and the wait filter; tokenizing (when the
-    shard stores tokens) happens in add_plan, counted in write_seconds."""
+    drawn: DrawnInstance
+    moves: np.ndarray  # uint8 [T, N]: agent a moves by moves[t, a] from step t to t + 1
+    steps: np.ndarray  # int64 [S]
+    rows: list[dict[str, Any]]
+    step_rows: np.ndarray  # int64 [S]
+
+    @property
+    def labels(self) -> np.ndarray:
+        return self.moves[self.steps]
+
+    def row(self, keep: np.ndarray) -> dict[str, Any]:
+        """The instance row of the steps `steps[keep]`: the sums over the solutions they come
+        from (costs and lower bounds, so that SoC / LB stays a ratio)."""
+        points = [self.rows[k] for k in sorted(set(self.step_rows[keep].tolist()))]
+        row = dict(points[0])
+        row.update(cost=sum(p["cost"] for p in points), lower_bound=sum(p["lower_bound"] for p in points),
+                   makespan=max(p["makespan"] for p in points), solve_ms=sum(p["solve_ms"] for p in points),
+                   optimal=all(p["optimal"] for p in points))
+        return row
+
+
+def expert_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
+                   stats: ShardStats) -> Episode | None:
+    """Draw and solve one instance: its expert plan as an episode, or None (counted) when dropped.
+    A plan longer than the episode is dropped, or cut to its first max_episode_steps steps; the
+    row keeps the whole plan's cost."""
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
     if drawn is None:
-        return 0
+        return None
     solution = solve(drawn, drawn.instance.starts, config, seeds.expert_seed, stats)
     if not solution.solved:
-        return 0
-    if len(solution.paths) - 1 > config.max_episode_steps:
-        stats.too_long += 1
-        return 0
-
-    t3 = time.perf_counter()
-    actions = mapf.actions_from_paths(solution.paths).astype(np.uint8)  # expert data: label = executed move
-    keep = kept_timesteps(actions, config, sample_budget, seeds, stats)
-    t4 = time.perf_counter()
-    stats.tokenizer_seconds += t4 - t3
-    if len(keep) == 0:
-        return 0
-
-    instance = drawn.instance
-    writer.add_plan(instance.grid.obstacles, instance.starts, instance.goals, actions, actions, keep, drawn.row(solution))
-    stats.write_seconds += time.perf_counter() - t4
-    stats.optimal += int(solution.optimal)
-    count_kept(drawn, actions[keep], stats)
-    stats.soc += int(solution.soc)
-    stats.lower_bound += int(solution.lower_bound)
-    return len(keep)
+        return None
+    paths = solution.paths
+    if len(paths) - 1 > config.max_episode_steps:
+        if config.too_long == "drop":
+            stats.too_long += 1
+            return None
+        stats.cut += 1
+        paths = paths[:config.max_episode_steps + 1]
+    t0 = time.perf_counter()
+    moves = mapf.actions_from_paths(paths).astype(np.uint8)  # expert data: label = executed move
+    stats.tokenizer_seconds += time.perf_counter() - t0
+    return Episode(drawn, moves, np.arange(len(moves)), [drawn.row(solution)], np.zeros(len(moves), np.int64))
 
 
-def kept_timesteps(actions: np.ndarray, config: GenerateConfig, sample_budget: int | None, seeds: InstanceSeeds,
-                   stats: ShardStats) -> np.ndarray:
-    """The timesteps of an instance's actions [T, N] that become samples: under the wait cap,
-    and no more than the shard still needs."""
-    keep = balanced_timesteps(actions, config.max_wait_fraction)
-    stats.capped_samples += len(actions) - len(keep)
+class WaitCapPool:
+    """Episodes waiting for the wait cap: each alone (`wait_cap_scope: instance`), or gathered
+    until they hold `wait_cap_pool` timesteps, then capped together (`pooled`)."""
+
+    def __init__(self, config: GenerateConfig) -> None:
+        self.fraction = config.max_wait_fraction
+        self.size = config.wait_cap_pool if config.wait_cap_scope == "pooled" else 1
+        self.episodes: list[Episode] = []
+        self.steps = 0
+
+    def add(self, episode: Episode, stats: ShardStats) -> list[tuple[Episode, np.ndarray]]:
+        """The episodes the cap has been applied to, each with the indices of its kept steps
+        (into episode.steps): none while the pool fills."""
+        self.episodes.append(episode)
+        self.steps += len(episode.steps)
+        if self.steps < self.size:
+            return []
+        t0 = time.perf_counter()
+        episodes, self.episodes, self.steps = self.episodes, [], 0
+        keeps = pooled_timesteps([e.labels for e in episodes], self.fraction)
+        for e, keep in zip(episodes, keeps):
+            stats.capped_samples += len(e.steps) - len(keep)
+        stats.tokenizer_seconds += time.perf_counter() - t0
+        return list(zip(episodes, keeps))
+
+
+def write_capped(writer: storage.ShardWriter, episode: Episode, keep: np.ndarray, sample_budget: int | None,
+                 stats: ShardStats) -> int:
+    """Write the episode's kept steps (indices into episode.steps), no more than the shard still
+    needs; return the samples written (0: none kept, counted)."""
     if sample_budget is not None:
-        keep = subsample_timesteps(keep, sample_budget, seeds.truncate_seed)
+        keep = subsample_timesteps(keep, sample_budget, episode.drawn.seeds.truncate_seed)
     if len(keep) == 0:
         stats.all_waits += 1
-    return keep
+        return 0
+    t0 = time.perf_counter()
+    steps, instance = episode.steps[keep], episode.drawn.instance
+    row = episode.row(keep)
+    writer.add_plan(instance.grid.obstacles, instance.starts, instance.goals, episode.moves, episode.moves, steps, row)
+    stats.write_seconds += time.perf_counter() - t0
+    count_kept(episode.drawn, episode.moves[steps], stats)
+    stats.optimal += int(row["optimal"])
+    stats.soc += int(row["cost"])
+    stats.lower_bound += int(row["lower_bound"])
+    return len(steps)
+
+
+def write_alone(writer: storage.ShardWriter, episode: Episode | None, config: GenerateConfig,
+                sample_budget: int | None, stats: ShardStats) -> int:
+    """An episode under the wait cap on its own, written; the samples written."""
+    if episode is None:
+        return 0
+    alone = dataclasses.replace(config, wait_cap_scope="instance")
+    ((episode, keep),) = WaitCapPool(alone).add(episode, stats)
+    return write_capped(writer, episode, keep, sample_budget, stats)
 
 
 def count_kept(drawn: DrawnInstance, kept_actions: np.ndarray, stats: ShardStats) -> None:
@@ -272,6 +339,7 @@ def _drop_reasons(stats: ShardStats) -> str:
     reasons = {
         "unsolved": stats.tried - stats.solved,
         "too long": stats.too_long,
+        "no makespan jump": stats.no_jump,
         "all waits": stats.all_waits,
         "map too small": stats.too_small,
         "benchmark map": stats.benchmark_maps,

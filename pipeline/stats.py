@@ -22,6 +22,9 @@ class ShardStats:
     tried: int = 0
     solved: int = 0
     too_long: int = 0  # solved, but the plan is longer than max_episode_steps
+    cut: int = 0  # solved, longer than max_episode_steps, and cut to it (too_long: cut)
+    no_jump: int = 0  # `relabel` mode ddg: no window's makespan jump passed the threshold
+    duplicates: int = 0  # `relabel` mode ddg: relabelled samples dropped as repeats of one before
     all_waits: int = 0  # solved, but the wait cap left no timestep
     kept: int = 0  # instances with samples in the shard
     optimal: int = 0  # kept and proven optimal

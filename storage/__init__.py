@@ -6,14 +6,14 @@ from instead; only storage.plans (imported on first use) knows MAPF and the toke
 """
 
 from storage.manifest import LockError, Manifest, ManifestError
-from storage.reader import Dataset, ShardStream, StreamLoader, collate, open_dataset
+from storage.reader import Dataset, MixedStream, ShardStream, StreamLoader, collate, open_dataset
 from storage.schema import SCHEMA_VERSION, SchemaVersionError, StorageError
 from storage.shards import ShardError
 from storage.verify import VerifyReport, verify
 from storage.writer import FORMATS, ShardWriter
 
 __all__ = [
-    "FORMATS", "SCHEMA_VERSION", "Dataset", "LockError", "Manifest", "ManifestError",
+    "FORMATS", "SCHEMA_VERSION", "Dataset", "LockError", "Manifest", "ManifestError", "MixedStream",
     "SchemaVersionError", "ShardError", "ShardStream", "ShardWriter", "StorageError",
     "StreamLoader", "VerifyReport", "collate", "open_dataset", "verify",
 ]

@@ -440,3 +440,95 @@ def gather_ranks(state: dict) -> dict:
     states: list[dict | None] = [None] * dist.get_world_size()
     dist.all_gather_object(states, state)
     return {"ranks": states}
+
+
+class MixedStream(IterableDataset):
+    """Two endless ShardStreams in one: `extra` gives `share` of the samples of every run of
+    consecutive samples a consumer yields (sample i is extra's when floor((i + 1) share) passes
+    floor(i share)), `main` the rest, so every batch of B samples holds B x share of extra's,
+    rounded down or up (exactly, when B x share is whole). DDG's batches: relabelled data at a
+    set share beside the expert data.
+
+    Its state is both streams' and each role's sample count, so a loader resumes it exactly as
+    it resumes a ShardStream (the cursor of a sample carries all three)."""
+
+    def __init__(self, main: ShardStream, extra: ShardStream, share: float):
+        super().__init__()
+        if not 0 < share < 1:
+            raise StorageError(f"a mixed stream's share must be between 0 and 1, got {share}")
+        if main.epochs is not None or extra.epochs is not None:
+            raise StorageError("a mixed stream needs two endless streams (epochs=None)")
+        self.main, self.extra, self.share = main, extra, float(share)
+        self.name = f"{main.name} + {share:g} x {extra.name}"
+        self.num_samples = main.num_samples + extra.num_samples
+        self._counts: dict[int, int] = {}  # role -> samples yielded
+
+    @property
+    def tracked_by_loader(self) -> bool:
+        return self.main.tracked_by_loader
+
+    @tracked_by_loader.setter
+    def tracked_by_loader(self, value: bool) -> None:
+        self.main.tracked_by_loader = self.extra.tracked_by_loader = value
+
+    def world(self) -> tuple[int, int]:
+        return self.main.world()
+
+    def pin_world(self) -> None:
+        self.main.pin_world()
+        self.extra.pin_world()
+
+    def _check_layout(self, world_size: int, workers: int) -> None:
+        self.main._check_layout(world_size, workers)
+        self.extra._check_layout(world_size, workers)
+
+    def _is_extra(self, i: int) -> bool:
+        return int((i + 1) * self.share) > int(i * self.share)
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        info = get_worker_info()
+        worker, workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        role = (worker + self.main._first_role) % workers  # the role both streams give this worker
+        count = self._counts.get(role, 0)
+        streams = (iter(self.main), iter(self.extra))
+        last: list[tuple | None] = [self.main._cursors.get(role), self.extra._cursors.get(role)]
+        while True:
+            which = int(self._is_extra(count))
+            sample = next(streams[which])
+            last[which] = tuple(sample["cursor"][1:])
+            count += 1
+            self._counts[role] = count
+            yield {**sample, "cursor": (role, last[0], last[1], count)}
+
+    def advance(self, cursor: tuple, workers: int) -> None:
+        """Records a handed-out batch whose last sample had `cursor` (role, main's (epoch,
+        count), extra's (epoch, count), samples yielded)."""
+        role, main, extra, count = cursor
+        for stream, position in ((self.main, main), (self.extra, extra)):
+            if position is not None:
+                stream.advance((role, *position), workers)
+            else:  # nothing of it read yet by this role: the next role is still the same for both
+                stream._first_role = (int(role) + 1) % workers
+        self._counts[int(role)] = int(count)
+
+    def rewind(self) -> None:
+        self.main.rewind()
+        self.extra.rewind()
+        self._counts = {}
+
+    def state_dict(self) -> dict:
+        return {"mixed": {"share": self.share, "counts": {str(r): c for r, c in sorted(self._counts.items())}},
+                "main": self.main.state_dict(), "extra": self.extra.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """From a state_dict(), or every rank's {"ranks": [...]}; saved by another number of
+        ranks, both streams re-plan (see ShardStream.load_state_dict) and the counts restart."""
+        ranks = state["ranks"] if "ranks" in state else [state]
+        for saved in ranks:
+            if "mixed" not in saved or float(saved["mixed"]["share"]) != self.share:
+                raise StorageError(f"{self.name}: stream state is not of a mixed stream with share {self.share:g}")
+        for part in ("main", "extra"):
+            getattr(self, part).load_state_dict({"ranks": [saved[part] for saved in ranks]})
+        rank, world_size = self.world()
+        counts = ranks[rank]["mixed"]["counts"] if len(ranks) == world_size else {}
+        self._counts = {int(r): int(c) for r, c in counts.items()}

@@ -11,6 +11,7 @@ DDP every rank's (StreamLoader gathers them), each rank resuming from its own.
 from __future__ import annotations
 
 import signal
+import sys
 import warnings
 from pathlib import Path
 from typing import Any, Iterator
@@ -18,7 +19,7 @@ from typing import Any, Iterator
 import lightning as L
 import torch
 
-from storage import ShardStream, StorageError, StreamLoader
+from storage import MixedStream, ShardStream, StorageError, StreamLoader
 from storage.manifest import load_all
 
 STREAM_STATE = "stream_state"  # batch key: the stream position once this batch is consumed
@@ -65,6 +66,12 @@ def _ignore_stop_signals(worker_id: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
+def batch_shares(paths: list[str]) -> dict[str, float | None]:
+    """Each dataset folder's share of every batch, from its manifest (`relabel.share`: pipeline
+    relabel's), or None."""
+    return {path: manifest.config.get("relabel", {}).get("share") for path, manifest in zip(paths, load_all(paths))}
+
+
 def dataset_identity(path: str | Path | list[str]) -> tuple[str, int | list[int]]:
     """The dataset's manifest id (the hash of its generation config; several folders: their
     ids joined by '+') and shard schema version (several folders of different versions: the
@@ -81,17 +88,35 @@ class ShardDataModule(L.LightningDataModule):
         super().__init__()
         self.data = data
         self.seed = seed
-        self.train_stream: ShardStream | None = None
+        self.train_stream: ShardStream | MixedStream | None = None
         self.val_stream: ShardStream | None = None
         self._train_loader: TrainLoader | None = None
 
-    def _stream(self, split: str, epochs: int | None) -> ShardStream:
-        return ShardStream(self.data["path"], split=split, format=self.data["format"],
-                           shuffle_buffer=self.data["shuffle_buffer"], seed=self.seed, epochs=epochs)
+    def _stream(self, split: str, epochs: int | None, paths: Any = None, seed_offset: int = 0) -> ShardStream:
+        return ShardStream(self.data["path"] if paths is None else paths, split=split, format=self.data["format"],
+                           shuffle_buffer=self.data["shuffle_buffer"], seed=self.seed + seed_offset, epochs=epochs)
 
     def setup(self, stage: str) -> None:
         if self.train_stream is None:
-            self.train_stream = self._stream("train", epochs=None)
+            self.train_stream = self._train_stream()
+
+    def _train_stream(self) -> ShardStream | MixedStream:
+        """The training split of every folder as one stream; but when some folders ask for a share
+        of every batch (`pipeline relabel --share`, DDG) beside others that do not, those give
+        that share of every batch and the others the rest (storage.MixedStream)."""
+        paths = self.data["path"] if isinstance(self.data["path"], list) else [self.data["path"]]
+        shares = batch_shares(paths)
+        mixed = [path for path in paths if shares[path] is not None]
+        plain = [path for path in paths if shares[path] is None]
+        if not mixed or not plain:
+            return self._stream("train", epochs=None)
+        share = shares[mixed[0]]
+        if any(shares[path] != share for path in mixed):
+            raise StorageError("the datasets ask for different shares of every batch ("
+                               + ", ".join(f"{path}: {shares[path]:g}" for path in mixed) + "); give one share")
+        print(f"training data: {', '.join(mixed)} at {share:.0%} of every batch, {', '.join(plain)} the rest",
+              file=sys.stderr)
+        return MixedStream(self._stream("train", None, plain), self._stream("train", None, mixed, 1), share)
 
     def _validation_stream(self) -> ShardStream | None:
         """The validation split, opened on first use (None when the data has none)."""
