@@ -10,6 +10,7 @@ import mapf
 from tokenizer import _native
 
 GoalTables = Literal["auto", "dense", "compact"]
+Neighbours = Literal["path", "manhattan"]  # vocab.NEIGHBOUR_RULES
 
 
 def _obstacles(grid) -> np.ndarray:
@@ -45,19 +46,28 @@ class Context:
     expert used for the same grid and goals, so the goal distances are computed once.
     `goal_tables`: "dense" (int32 tables, fastest), "compact" (2 bits per cell and agent, for
     large maps with many agents) or "auto" (dense when that takes at most 64 MiB, or when
-    `distances` is given). Both give identical tokens. Not safe to share between threads.
+    `distances` is given). Both give identical tokens. `neighbours`: who fills the 13 slots
+    (and the adjacency), "path" (nearest by shortest path, reachable agents only: MAPF-GPT's
+    generator) or "manhattan" (nearest by |drow| + |dcol|, reachable or not: the LC-MAPF
+    authors' generator). Not safe to share between threads.
     """
 
-    def __init__(self, grid, goals, distances=None, *, goal_tables: GoalTables = "auto"):
+    def __init__(self, grid, goals, distances=None, *, goal_tables: GoalTables = "auto",
+                 neighbours: Neighbours = "path"):
         if distances is not None and not isinstance(distances, mapf.DistanceTable):
             raise TypeError(f"distances must be a mapf.DistanceTable, got {type(distances).__name__}")
         self._native = _native.Context(
-            _obstacles(grid), _integers(goals, "goals", ("N", "2"), np.int64), distances, goal_tables
+            _obstacles(grid), _integers(goals, "goals", ("N", "2"), np.int64), distances, goal_tables, neighbours
         )
 
     @property
     def num_agents(self) -> int:
         return self._native.num_agents
+
+    @property
+    def neighbours(self) -> str:
+        """'path' or 'manhattan': the neighbour rule of the slots and the adjacency."""
+        return self._native.neighbours
 
     @property
     def goal_tables(self) -> str:
@@ -107,12 +117,12 @@ class Context:
         )
 
 
-def tokenize(grid, positions, goals, history) -> tuple[np.ndarray, np.ndarray]:
+def tokenize(grid, positions, goals, history, *, neighbours: Neighbours = "path") -> tuple[np.ndarray, np.ndarray]:
     """Tokens uint8 [N, 256] and adjacency int16 [N, 13] of every agent at one step.
 
     A one-off call; use `Context` to keep the distance tables across steps.
     """
-    return Context(grid, goals).tokenize(positions, history)
+    return Context(grid, goals, neighbours=neighbours).tokenize(positions, history)
 
 
 # The arrays of a schema v2 shard's plans (storage.schema.PLAN_ARRAYS) and their dtypes.
@@ -120,13 +130,16 @@ PLAN_ARRAY_DTYPES = {"map_shape": np.int16, "map_bits": np.uint8, "map_ptr": np.
                      "goals": np.int16, "agent_ptr": np.int64, "moves": np.uint8, "moves_ptr": np.int64}
 
 
-def tokenize_samples(plans: dict[str, np.ndarray], sample_instance, sample_t) -> tuple[np.ndarray, np.ndarray]:
+def tokenize_samples(plans: dict[str, np.ndarray], sample_instance, sample_t, *,
+                     neighbours: Neighbours = "path") -> tuple[np.ndarray, np.ndarray]:
     """Tokens uint8 [R, 256] and adjacency int16 [R, 13] of the samples (instance, step) of a
     schema v2 shard from its plan arrays (`plans`: the PLAN_ARRAY_DTYPES names), the samples'
     rows back to back in sample order: one native call for the shard, a fresh context per run
-    of samples of one instance, the same tokens as `Context(map, goals).tokenize_steps` of
-    each instance's replayed plan. ValueError names the instance of a damaged plan."""
+    of samples of one instance, the same tokens as `Context(map, goals, neighbours=...)
+    .tokenize_steps` of each instance's replayed plan. ValueError names the instance of a
+    damaged plan."""
     arrays = {name: np.ascontiguousarray(plans[name], dtype=dtype) for name, dtype in PLAN_ARRAY_DTYPES.items()}
     return _native.tokenize_samples(**arrays, sample_instance=_integers(sample_instance, "sample_instance", ("S",),
                                                                          np.int64),
-                                    sample_t=_integers(sample_t, "sample_t", ("S",), np.int64))
+                                    sample_t=_integers(sample_t, "sample_t", ("S",), np.int64),
+                                    neighbours=neighbours)

@@ -10,6 +10,13 @@ import numpy as np
 
 TOKENIZER_VERSION = 1  # recorded by shards and checkpoints; bump with any change to the format
 
+# Who fills the 13 agent slots (docs/design.md 5), recorded beside TOKENIZER_VERSION by datasets,
+# checkpoints and policies (absent: "path", the only rule before the option existed).
+# "path": nearest by shortest path, reachable agents only (MAPF-GPT's training generator);
+# "manhattan": nearest by |drow| + |dcol|, reachable or not (the LC-MAPF authors' generator).
+NEIGHBOUR_RULES = ("path", "manhattan")
+DEFAULT_NEIGHBOURS = "path"
+
 VALUE_LIMIT = 20
 VALUE_ZERO = 20  # id of the integer v in -20..+20 is VALUE_ZERO + v
 BLOCKED = 41  # -80: obstacle, off-grid or unreachable

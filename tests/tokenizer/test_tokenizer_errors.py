@@ -43,6 +43,17 @@ def test_bad_grid(grid, message):
         tokenizer.Context(grid, np.zeros((0, 2), dtype=np.int64))
 
 
+@pytest.mark.parametrize("neighbours", ["Manhattan", "", "euclid"])
+def test_an_unknown_neighbour_rule(neighbours):
+    with pytest.raises(ValueError, match=f"neighbours must be 'path' or 'manhattan', got '{neighbours}'"):
+        tokenizer.Context(GRID, GOALS, neighbours=neighbours)
+    with pytest.raises(ValueError, match="neighbours must be 'path' or 'manhattan'"):
+        no_plans = {name: np.zeros((1,) if name.endswith("_ptr") else (0, 2) if name in ("map_shape", "starts",
+                                                                                      "goals") else (0,), dtype)
+                    for name, dtype in tokenizer.context.PLAN_ARRAY_DTYPES.items()}
+        tokenizer.tokenize_samples(no_plans, np.zeros(0, int), np.zeros(0, int), neighbours=neighbours)
+
+
 @pytest.mark.parametrize(
     "goals, message",
     [

@@ -35,8 +35,8 @@ def history_ids(text: str) -> list[int]:
     return [-1 if h == "n" else "wudlr".index(h) for h in text]
 
 
-def run(grid, positions, goals, histories: list[str], store: str):
-    context = tokenizer.Context(np.array(grid, dtype=bool), np.array(goals), goal_tables=store)
+def run(grid, positions, goals, histories: list[str], store: str, neighbours: str = "path"):
+    context = tokenizer.Context(np.array(grid, dtype=bool), np.array(goals), goal_tables=store, neighbours=neighbours)
     return context.tokenize(np.array(positions), np.array([history_ids(h) for h in histories]))
 
 
@@ -156,6 +156,39 @@ def test_neighbours_follow_shortest_paths_not_manhattan_distance(store):
     np.testing.assert_array_equal(offsets, [[0, 0], [1, -1], [-1, -1], [-3, 0], [0, 2]])
     # Agent 1 alone behind the wall: the others are 8 or more steps away, in window order.
     np.testing.assert_array_equal(adjacency[1], [1, 0, 3, 4, 2] + [-1] * 8)
+
+
+@pytest.mark.parametrize("store", STORES)
+def test_the_manhattan_rule_orders_by_manhattan_distance_across_the_wall(store):
+    # The state above under neighbours="manhattan": from agent 0 at (3, 1), agents 1, 3 and 4
+    # are all 2 away (index decides), agent 2 is 3 away; agent 1 (3, 3) has 0 at 2, 3 and 4 at
+    # 4, 2 at 5. The slots hold the same offsets, in the new order.
+    grid = np.zeros((7, 7))
+    grid[0:6, 2] = 1
+    positions = [[3, 1], [3, 3], [0, 1], [4, 0], [2, 0]]
+    tokens, adjacency = run(grid, positions, positions, ["nnnnn"] * 5, store, "manhattan")
+    np.testing.assert_array_equal(adjacency[0], [0, 1, 3, 4, 2] + [-1] * 8)
+    offsets = tokens[0, 121:171].reshape(5, 10)[:, :2].astype(int) - 20
+    np.testing.assert_array_equal(offsets, [[0, 0], [0, 2], [1, -1], [-1, -1], [-3, 0]])
+    np.testing.assert_array_equal(adjacency[1], [1, 0, 3, 4, 2] + [-1] * 8)
+    # The window tokens do not depend on the rule.
+    path_tokens, _ = run(grid, positions, positions, ["nnnnn"] * 5, store)
+    np.testing.assert_array_equal(tokens[:, :121], path_tokens[:, :121])
+
+
+@pytest.mark.parametrize("store", STORES)
+def test_the_manhattan_rule_hears_an_unreachable_agent(store):
+    # The pocket state below under neighbours="manhattan": agent 1 walled into (0, 4) is 4 away
+    # from agent 0 at (2, 2) and fills its second slot; agent 0 fills agent 1's.
+    grid = np.zeros((5, 5))
+    grid[0, 3] = grid[1, 4] = 1
+    tokens, adjacency = run(grid, [[2, 2], [0, 4]], [[4, 4], [0, 4]], ["nnnnn", "nnnwu"], store, "manhattan")
+    np.testing.assert_array_equal(tokens[0, 121:141], slot_ids(0, 0, 2, 2, "nnnnn", "0101")
+                                  + slot_ids(-2, 2, -2, 2, "nnnwu", "0000"))
+    np.testing.assert_array_equal(tokens[1, 121:141], slot_ids(0, 0, 0, 0, "nnnwu", "0000")
+                                  + slot_ids(2, -2, 4, 0, "nnnnn", "0101"))
+    assert (tokens[:, 141:] == 66).all()
+    np.testing.assert_array_equal(adjacency, [[0, 1] + [-1] * 11, [1, 0] + [-1] * 11])
 
 
 @pytest.mark.parametrize("store", STORES)

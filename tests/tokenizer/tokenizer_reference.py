@@ -77,7 +77,27 @@ def greedy_bits(obstacles, position, to_goal: np.ndarray) -> int:
     return bits
 
 
-def observe(positions, goals, own_tokens, u, distances: Distances):
+RULES = ("path", "manhattan")
+
+
+def slot_agents(positions, u, rule: str, distances: Distances) -> list[int]:
+    """The agents in u's 13 slots, by docs/design.md 5's rule of that name: every agent in u's
+    11x11 window (u itself included), sorted by (distance, index), the first 13; "path": the
+    shortest-path distance from u, agents u cannot reach left out; "manhattan": |drow| + |dcol|,
+    reachable or not."""
+    offsets = positions - positions[u]
+    inside = (np.abs(offsets) <= RADIUS).all(axis=1)
+    if rule == "path":
+        distance = distances(positions[u])[positions[:, 0], positions[:, 1]]
+        inside &= distance >= 0
+    elif rule == "manhattan":
+        distance = np.abs(offsets).sum(axis=1)
+    else:
+        raise ValueError(f"unknown neighbour rule {rule!r}")
+    return sorted(np.nonzero(inside)[0].tolist(), key=lambda v: (distance[v], v))[:SLOTS]
+
+
+def observe(positions, goals, own_tokens, u, distances: Distances, rule: str = "path"):
     """Agent u's 256 tokens and 13 slot agents (-1 padded); `own_tokens[v]`: v's history and
     greedy tokens, the part of a slot that does not depend on the observer."""
     ur, uc = (int(x) for x in positions[u])
@@ -89,12 +109,7 @@ def observe(positions, goals, own_tokens, u, distances: Distances):
     diff = around - centre
     window = np.where(around < 0, OBSTACLE, np.where(diff > 20, ABOVE, np.where(diff < -20, BELOW, diff + 20)))
 
-    # Neighbours: inside the window and reachable, by (distance from u, index), first 13.
-    from_u = distances((ur, uc))
-    offsets = positions - (ur, uc)
-    distance = from_u[positions[:, 0], positions[:, 1]]
-    inside = (np.abs(offsets) <= RADIUS).all(axis=1) & (distance >= 0)
-    neighbours = sorted(np.nonzero(inside)[0].tolist(), key=lambda v: (distance[v], v))[:SLOTS]
+    neighbours = slot_agents(positions, u, rule, distances)
 
     slots = []
     for v in neighbours:
@@ -106,15 +121,17 @@ def observe(positions, goals, own_tokens, u, distances: Distances):
     return tokens, neighbours + [-1] * (SLOTS - len(neighbours))
 
 
-def reference_tokenize(obstacles, positions, goals, history, distances: Distances | None = None):
-    """Tokens [N, 256] and adjacency [N, 13] of every agent, as docs/design.md 5 states them."""
+def reference_tokenize(obstacles, positions, goals, history, distances: Distances | None = None,
+                       rule: str = "path"):
+    """Tokens [N, 256] and adjacency [N, 13] of every agent, as docs/design.md 5 states them,
+    with the neighbour rule `rule` (RULES)."""
     distances = distances or Distances(obstacles)
     own_tokens = [
         [HISTORY[int(h)] for h in history[v]]
         + [GREEDY_BASE + greedy_bits(obstacles, positions[v], distances(goals[v]))]
         for v in range(len(positions))
     ]
-    rows = [observe(positions, goals, own_tokens, u, distances) for u in range(len(positions))]
+    rows = [observe(positions, goals, own_tokens, u, distances, rule) for u in range(len(positions))]
     tokens = np.array([t for t, _ in rows], dtype=np.int64).reshape(len(rows), 256)
     adjacency = np.array([a for _, a in rows], dtype=np.int64).reshape(len(rows), SLOTS)
     return tokens, adjacency

@@ -53,6 +53,14 @@ GoalStore parse_store(const std::string& name, bool shared, size_t agents, size_
   throw std::invalid_argument("goal_tables must be 'auto', 'dense' or 'compact', got '" + name + "'");
 }
 
+NeighbourRule parse_rule(const std::string& name) {
+  if (name == "path") return NeighbourRule::kPath;
+  if (name == "manhattan") return NeighbourRule::kManhattan;
+  throw std::invalid_argument("neighbours must be 'path' or 'manhattan', got '" + name + "'");
+}
+
+const char* rule_name(NeighbourRule rule) { return rule == NeighbourRule::kPath ? "path" : "manhattan"; }
+
 void check_shape(const char* what, size_t rows, size_t columns, size_t expected_rows,
                  size_t expected_columns) {
   if (rows != expected_rows || columns != expected_columns)
@@ -80,17 +88,19 @@ NB_MODULE(_native, m) {
       .def(
           "__init__",
           [](Context* self, const mapf::bind::GridArray& grid, const mapf::bind::PointsArray& goals,
-             mapf::DistanceTable* distances, const std::string& goal_tables) {
+             mapf::DistanceTable* distances, const std::string& goal_tables, const std::string& neighbours) {
+            const NeighbourRule rule = parse_rule(neighbours);
             auto g = mapf::bind::grid_from_array(grid);
             auto cells = mapf::bind::cells_from_points(*g, goals, "goals");
             GoalStore store = parse_store(goal_tables, distances != nullptr, cells.size(), g->size());
-            new (self) Context(g, std::move(cells), distances, store);
+            new (self) Context(g, std::move(cells), distances, store, rule);
           },
           nb::arg("grid"), nb::arg("goals"), nb::arg("distances").none(),
-          nb::arg("goal_tables") = "auto", nb::keep_alive<1, 4>())
+          nb::arg("goal_tables") = "auto", nb::arg("neighbours") = "path", nb::keep_alive<1, 4>())
       .def_prop_ro("num_agents", &Context::num_agents)
       .def_prop_ro("goal_tables",
                    [](const Context& c) { return c.store() == GoalStore::kDense ? "dense" : "compact"; })
+      .def_prop_ro("neighbours", [](const Context& c) { return rule_name(c.neighbour_rule()); })
       .def_prop_ro("goal_table_bytes", &Context::goal_table_bytes)
       .def_prop_ro("window_distance_bytes", &Context::window_distance_bytes)
       .def(
@@ -137,7 +147,8 @@ NB_MODULE(_native, m) {
       [](const Pairs<int16_t>& map_shape, const Column<uint8_t>& map_bits, const Column<int64_t>& map_ptr,
          const Pairs<int16_t>& starts, const Pairs<int16_t>& goals, const Column<int64_t>& agent_ptr,
          const Column<uint8_t>& moves, const Column<int64_t>& moves_ptr, const StepsArray& sample_instance,
-         const StepsArray& sample_t) {
+         const StepsArray& sample_t, const std::string& neighbours) {
+        const NeighbourRule rule = parse_rule(neighbours);
         const size_t instances = map_shape.shape(0), count = sample_instance.shape(0);
         for (const auto* pointer : {&map_ptr, &agent_ptr, &moves_ptr})
           if (pointer->shape(0) != instances + 1)
@@ -151,14 +162,16 @@ NB_MODULE(_native, m) {
         const size_t rows = sample_rows(plans, sample_instance.data(), sample_t.data(), count);
         OutputArray<uint8_t> tokens({rows, kNumTokens});
         OutputArray<int16_t> adjacency({rows, kNumSlots});
-        tokenize_samples(plans, sample_instance.data(), sample_t.data(), count, tokens.data(), adjacency.data());
+        tokenize_samples(plans, sample_instance.data(), sample_t.data(), count, tokens.data(), adjacency.data(),
+                         rule);
         return nb::make_tuple(tokens.to_numpy(), adjacency.to_numpy());
       },
       nb::arg("map_shape"), nb::arg("map_bits"), nb::arg("map_ptr"), nb::arg("starts"), nb::arg("goals"),
       nb::arg("agent_ptr"), nb::arg("moves"), nb::arg("moves_ptr"), nb::arg("sample_instance"),
-      nb::arg("sample_t"),
+      nb::arg("sample_t"), nb::arg("neighbours") = "path",
       "Tokens [R, 256] and adjacency [R, 13] of schema v2 samples from a shard's plan arrays "
-      "(storage.plans.PLAN_ARRAYS), one context per run of samples of an instance.");
+      "(storage.plans.PLAN_ARRAYS), one context per run of samples of an instance, each with "
+      "neighbour rule `neighbours` ('path' or 'manhattan').");
 
   m.def(
       "_window_distances",

@@ -15,9 +15,10 @@ using mapf::Dist;
 using mapf::point_text;
 
 Context::Context(std::shared_ptr<const mapf::Grid> grid, std::vector<Cell> goals,
-                 mapf::DistanceTable* shared, GoalStore store)
+                 mapf::DistanceTable* shared, GoalStore store, NeighbourRule rule)
     : grid_(std::move(grid)),
       goals_(std::move(goals)),
+      rule_(rule),
       moves_(*grid_),
       component_(mapf::connected_components(moves_)),
       window_distances_(*grid_, moves_, component_),
@@ -214,10 +215,13 @@ void Context::find_neighbours(int agent, const int32_t* apart) {
   const auto [prow, pcol] = position_points_[agent];
   const int first_row = std::max(prow - kWindowRadius, 0), last_row = std::min(prow + kWindowRadius, height - 1);
   const int first_col = std::max(pcol - kWindowRadius, 0), last_col = std::min(pcol + kWindowRadius, width - 1);
+  const bool manhattan = rule_ == NeighbourRule::kManhattan;
   auto consider = [&](int row, int col) {
     const int32_t other = occupant_[row * width + col];
-    const int32_t d = apart[window_index(row - prow, col - pcol)];
-    if (other >= 0 && other != agent && d != WindowDistances::kUnreachable)
+    if (other < 0 || other == agent) return;
+    const int32_t d = manhattan ? std::abs(row - prow) + std::abs(col - pcol)
+                                : apart[window_index(row - prow, col - pcol)];
+    if (d != WindowDistances::kUnreachable)
       neighbours_.push_back(static_cast<uint64_t>(d) << 32 | static_cast<uint32_t>(other));
   };
   if (!occupied_.empty()) {  // only the occupied cells of each window row
@@ -265,7 +269,10 @@ void Context::step(const int64_t* positions, const int8_t* history, uint8_t* tok
   std::sort(order_.begin(), order_.end(), [&](int a, int b) { return positions_[a] < positions_[b]; });
   for (int u : order_) {
     uint8_t* row = tokens + static_cast<size_t>(u) * kNumTokens;
-    const int32_t* apart = window_distances_.from(positions_[u]);  // d(p, window cell)
+    // d(p, window cell): the path rule's order and the compact store's window need it; the
+    // Manhattan rule on dense tables reads neither, so no window search runs.
+    const bool searched = rule_ == NeighbourRule::kPath || !dense_;
+    const int32_t* apart = searched ? window_distances_.from(positions_[u]) : nullptr;
     if (dense_)
       window_dense(u, row);
     else

@@ -29,6 +29,12 @@ namespace tokenizer {
 
 enum class GoalStore { kDense, kCompact };
 
+// Who fills an observer's 13 slots (docs/design.md 5): the agents inside its 11x11 window,
+// nearest first, ties by agent index, the observer itself first. kPath: nearest by shortest
+// path over the map, agents it cannot reach left out (MAPF-GPT's training generator).
+// kManhattan: nearest by |drow| + |dcol|, reachable or not (the LC-MAPF authors' generator).
+enum class NeighbourRule { kPath, kManhattan };
+
 // The store goal_tables="auto" picks without a shared table: dense (int32 tables, fastest)
 // while they take at most 64 MiB, else compact.
 inline GoalStore automatic_store(size_t agents, size_t cells) {
@@ -41,13 +47,14 @@ class Context {
   // `shared` (optional) is a distance table for the same grid and goals, e.g. the expert's;
   // it must outlive the context and implies the dense store.
   Context(std::shared_ptr<const mapf::Grid> grid, std::vector<mapf::Cell> goals,
-          mapf::DistanceTable* shared, GoalStore store);
+          mapf::DistanceTable* shared, GoalStore store, NeighbourRule rule = NeighbourRule::kPath);
 
   Context(const Context&) = delete;  // the goal tables point into it
   Context& operator=(const Context&) = delete;
 
   int num_agents() const { return static_cast<int>(goals_.size()); }
   GoalStore store() const { return dense_ ? GoalStore::kDense : GoalStore::kCompact; }
+  NeighbourRule neighbour_rule() const { return rule_; }
   size_t goal_table_bytes() const;
   size_t window_distance_bytes() const { return window_distances_.bytes_allocated(); }
 
@@ -87,13 +94,15 @@ class Context {
   // Potentials of the far_ window cells from their known window neighbours; false if some
   // cannot be reached that way.
   bool fill_from_window(int agent, uint8_t* tokens);
-  // Collects the reachable agents in the window into neighbours_ (see there).
+  // Collects the window's agents the rule admits into neighbours_ (see there); `apart` is
+  // only read by the path rule.
   void find_neighbours(int agent, const int32_t* apart);
   // Fills the 13 slots and the adjacency row from neighbours_ (sorted here).
   void write_slots(int agent, uint8_t* tokens, int16_t* adjacency);
 
   std::shared_ptr<const mapf::Grid> grid_;
   std::vector<mapf::Cell> goals_;
+  NeighbourRule rule_;
   mapf::MoveTable moves_;
   std::vector<int32_t> component_;
   WindowDistances window_distances_;
@@ -113,7 +122,8 @@ class Context {
   std::vector<int> far_;  // window cells too far from the centre to read directly
   std::vector<std::array<uint8_t, kSlotTokens - 4>> slot_tails_;
   std::vector<std::array<int32_t, 2>> goal_points_;  // (row, col) of goals_
-  // One observer's neighbours as distance << 32 | agent: sorted, by distance then agent index.
+  // One observer's neighbours as distance << 32 | agent (the rule's distance): sorted, by
+  // distance then agent index.
   std::vector<uint64_t> neighbours_;
 };
 

@@ -98,7 +98,7 @@ size_t sample_rows(const PlanArrays& plans, const int64_t* sample_instance, cons
 }
 
 void tokenize_samples(const PlanArrays& plans, const int64_t* sample_instance, const int64_t* sample_t,
-                      size_t count, uint8_t* tokens, int16_t* adjacency) {
+                      size_t count, uint8_t* tokens, int16_t* adjacency, NeighbourRule rule) {
   std::vector<uint8_t> actions;  // tokenize_steps writes the next moves too; not needed here
   for (size_t first = 0; first < count;) {
     size_t end = first + 1;
@@ -115,7 +115,7 @@ void tokenize_samples(const PlanArrays& plans, const int64_t* sample_instance, c
     }
     const std::vector<int64_t> paths = replay(plans, v, i);
     const GoalStore store = automatic_store(v.agents, static_cast<size_t>(grid->size()));
-    Context context(std::move(grid), std::move(goals), nullptr, store);
+    Context context(std::move(grid), std::move(goals), nullptr, store, rule);
     actions.resize((end - first) * v.agents);
     try {
       context.tokenize_steps(paths.data(), static_cast<int>(v.steps), sample_t + first, static_cast<int>(end - first),

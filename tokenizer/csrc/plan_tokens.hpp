@@ -8,6 +8,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "context.hpp"
+
 namespace tokenizer {
 
 // Borrowed views of storage.plans.PLAN_ARRAYS; each array's length is given, so a damaged
@@ -30,9 +32,9 @@ size_t sample_rows(const PlanArrays& plans, const int64_t* sample_instance, cons
                    size_t count);
 
 // Writes rows x 256 tokens and rows x 13 adjacency, the samples' rows back to back in sample
-// order. Throws std::invalid_argument naming the instance for inconsistent arrays, a move
-// that is no action, or a position off the map's free cells.
+// order, every context with neighbour rule `rule`. Throws std::invalid_argument naming the
+// instance for inconsistent arrays, a move that is no action, or a position off the map's free cells.
 void tokenize_samples(const PlanArrays& plans, const int64_t* sample_instance, const int64_t* sample_t,
-                      size_t count, uint8_t* tokens, int16_t* adjacency);
+                      size_t count, uint8_t* tokens, int16_t* adjacency, NeighbourRule rule);
 
 }  // namespace tokenizer
