@@ -248,11 +248,10 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     for k, t in enumerate(range(0, len(policy_moves), settings.window)):
         solution = solve(drawn, trajectory[t], fast, seeds.expert_seed + 1 + k, stats)
         makespans.append(min(t + int(solution.makespan), limit) if solution.solved else limit)
-    jumps = np.diff(makespans)
-    if len(jumps) == 0 or jumps.max() <= settings.jump:
+    start = worst_window(makespans, settings.window, settings.jump)
+    if start is None:
         stats.no_jump += 1
         return None
-    start = settings.window * int(np.argmax(jumps))  # the first window of the largest jump
 
     solution = solve(drawn, trajectory[start], config, seeds.expert_seed, stats)
     if not solution.solved:
@@ -271,6 +270,16 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     stats.policy_seconds += time.perf_counter() - t1 - (stats.expert_seconds - expert_before)
     steps = steps[distinct]
     return Episode(drawn, moves, steps, [drawn.row(solution)], np.zeros(len(steps), np.int64))
+
+
+def worst_window(makespans: list[int], window: int, jump: int) -> int | None:
+    """The start step of the window over which the makespan from its start grows most (the
+    first of equals), or None when no window's growth exceeds `jump`. makespans[k]: the fast
+    expert's, counted from the episode's start, from step k x window."""
+    jumps = np.diff(np.asarray(makespans, dtype=np.int64))
+    if len(jumps) == 0 or jumps.max() <= jump:
+        return None
+    return window * int(np.argmax(jumps))
 
 
 def relabel_instance(

@@ -20,12 +20,15 @@ maps: [mazes, random, house]
 mix: [0.6, 0.2, 0.2]
 samples: 23500000
 instances: null
-agents: [16, 24, 32, 48, 64]
+agents: [32]                 # the authors' dataset generator: 32 agents (750 M pairs / 23.5 M samples)
 expert: lacam*
 max_iterations: 3000
 time_limit: null
-max_episode_steps: 128
+max_episode_steps: 256        # the authors' episodes: 256 steps ...
+too_long: cut                 # ... a longer plan cut there, its prefix kept
 max_wait_fraction: 0.2
+wait_cap_scope: pooled        # the cap over the timesteps of several instances (the authors' buffer) ...
+wait_cap_pool: 2000           # ... of at least 2,000 timesteps
 format: [zarr, webdataset]
 shard_size: 4096
 shard_instances: 16
