@@ -96,6 +96,12 @@ class Manifest:
         return self.data["config_hash"]
 
     @property
+    def neighbours(self) -> str:
+        """The tokenizer's neighbour rule of the dataset's tokens ('path' or 'manhattan'); a
+        config without one was made before the option, with 'path'."""
+        return self.config.get(schema.NEIGHBOURS_KEY, schema.DEFAULT_NEIGHBOURS)
+
+    @property
     def val_fraction(self) -> float:
         return self.data["val_fraction"]
 

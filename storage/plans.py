@@ -163,12 +163,14 @@ class PlanTable:
     """The plans of one v2 shard, decoded from its PLAN_ARRAYS (held whole: ~1 byte per
     agent-step), and the tokens of any of its samples."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], instances: list[dict], where: str):
+    def __init__(self, arrays: dict[str, np.ndarray], instances: list[dict], where: str,
+                 neighbours: str = schema.DEFAULT_NEIGHBOURS):
         problems = pointer_problems(arrays, instances)
         if problems:
             raise StorageError(f"{where}: {problems[0]}")
         self.arrays = arrays
         self.where = where
+        self.neighbours = neighbours  # the tokenizer's neighbour rule the shard was written with
         self.steps = np.diff(arrays["moves_ptr"]) // np.diff(arrays["agent_ptr"])
 
     def __len__(self) -> int:
@@ -200,17 +202,29 @@ class PlanTable:
             raise StorageError(f"{self.where}: sample {s} asks for instance {int(sample_instance[s])}, step "
                                f"{int(sample_t[s])}; the shard has {len(self)} instances")
         try:
-            return tokenizer.tokenize_samples(self.arrays, sample_instance, sample_t)
+            return tokenizer.tokenize_samples(self.arrays, sample_instance, sample_t, neighbours=self.neighbours)
         except ValueError as error:  # a damaged plan: moves > 4, bad positions
             raise StorageError(f"{self.where}: {error}") from None
 
 
-def tokenize(plan: Plan, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tokenize(plan: Plan, steps: np.ndarray, neighbours: str = schema.DEFAULT_NEIGHBOURS
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Tokens [S, N, 256] and adjacency [S, N, 13] at `steps` (any order), byte for byte
-    what tokenizer.Context.tokenize_trajectory gives for the plan's positions (one C++ call
-    that tokenizes those steps alone)."""
-    obs, adj, _ = tokenizer.Context(plan.obstacles, plan.goals).tokenize_steps(plan.positions(), steps)
+    what tokenizer.Context.tokenize_trajectory gives for the plan's positions under the
+    neighbour rule `neighbours` (one C++ call that tokenizes those steps alone)."""
+    context = tokenizer.Context(plan.obstacles, plan.goals, neighbours=neighbours)
+    obs, adj, _ = context.tokenize_steps(plan.positions(), steps)
     return obs, adj
+
+
+def neighbour_rule(attrs: dict, where: str) -> str:
+    """The neighbour rule a shard's attributes record (none: the default, what shards made
+    before the option used), checked against the tokenizer's rules."""
+    rule = attrs.get(schema.NEIGHBOURS_KEY, schema.DEFAULT_NEIGHBOURS)
+    if rule not in tokenizer.NEIGHBOUR_RULES:
+        raise StorageError(f"{where}: attrs[{schema.NEIGHBOURS_KEY!r}] is {rule!r}, not a neighbour rule of the "
+                           f"installed tokenizer ({', '.join(tokenizer.NEIGHBOUR_RULES)})")
+    return rule
 
 
 def check_tokenizer_version(version: object, where: str) -> None:

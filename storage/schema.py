@@ -47,6 +47,10 @@ NUM_TOKENS = 256  # tokens per agent row
 NUM_SLOTS = 13  # adjacency slots per agent row (itself first)
 NUM_ACTIONS = 5  # 0 wait, 1 up, 2 down, 3 left, 4 right
 TOKEN_LIMIT = 67  # every token id is below this (vocabulary size of tokenizer v1)
+# The tokenizer's neighbour rule of a dataset or shard that records none (made before the option
+# existed): tokenizer.DEFAULT_NEIGHBOURS, written here so v1 reads need no tokenizer (tested equal).
+DEFAULT_NEIGHBOURS = "path"
+NEIGHBOURS_KEY = "neighbours"  # where the rule is recorded: the generation config and the shard attrs
 
 
 @dataclass(frozen=True)

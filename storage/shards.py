@@ -156,8 +156,8 @@ class ZarrShard:
             # every label (1 byte a row) with the plans: a block read decodes nothing
             self.action, *plan_arrays = self._read_whole("action", *schema.PLAN_ARRAYS)
             try:
-                self._plans = plans.PlanTable(dict(zip(schema.PLAN_ARRAYS, plan_arrays)),
-                                              self.instances, self.where)
+                self._plans = plans.PlanTable(dict(zip(schema.PLAN_ARRAYS, plan_arrays)), self.instances, self.where,
+                                              plans.neighbour_rule(self.attrs, self.where))
             except StorageError as error:  # ShardErrors too: re-raised alike
                 raise ShardError(str(error)) from None
         return self._plans

@@ -140,6 +140,9 @@ def _verify_zarr(root: Path, entry: dict, manifest: Manifest) -> list[str]:
                           ("tokenizer_version", entry["attrs"].get("tokenizer_version"))):
         if shard.attrs.get(key) != expected:
             problems.append(f"attribute {key}={shard.attrs.get(key)!r}, expected {expected!r}")
+    rule = shard.attrs.get(schema.NEIGHBOURS_KEY, schema.DEFAULT_NEIGHBOURS)
+    if rule != manifest.neighbours:  # the shard's tokens must be of the dataset's rule
+        problems.append(f"attribute {schema.NEIGHBOURS_KEY}={rule!r}, the dataset's rule is {manifest.neighbours!r}")
     if shard.attrs.get("sha256") != entry["sha256"]:
         problems.append("SHA-256 attributes differ from the manifest's")
     try:

@@ -98,7 +98,9 @@ class ShardWriter:
     """Writes one shard; add instances and samples, then close() (or abort()).
 
     attrs must hold `tokenizer_version` (int) and `config_hash` (str, the manifest's); any
-    other JSON values in it are kept in the zarr attributes and the manifest entry.
+    other JSON values in it are kept in the zarr attributes and the manifest entry. attrs'
+    `neighbours` ('path' when absent) is the tokenizer's neighbour rule of the shard's tokens:
+    add_plan tokenizes with it, and a v2 read regenerates them with it.
     schema_version: 1 (token rows) or 2 (plans; attrs' tokenizer_version must then be the
     installed tokenizer's, the one that will regenerate the tokens).
     """
@@ -123,10 +125,13 @@ class ShardWriter:
             raise StorageError(f"{self._where}: formats {list(self.formats)} must be a non-empty "
                                f"selection of {list(FORMATS)}")
         self.attrs = self._checked_attrs(attrs or {})
-        if schema_version == schema.PLANS_VERSION:
-            from storage import plans  # imports the tokenizer: only for plans
+        self._neighbours = self.attrs.get(schema.NEIGHBOURS_KEY, schema.DEFAULT_NEIGHBOURS)
+        if schema_version == schema.PLANS_VERSION or schema.NEIGHBOURS_KEY in self.attrs:
+            from storage import plans  # imports the tokenizer: only for plans or a recorded rule
 
-            plans.check_tokenizer_version(self.attrs["tokenizer_version"], self._where)
+            if schema_version == schema.PLANS_VERSION:
+                plans.check_tokenizer_version(self.attrs["tokenizer_version"], self._where)
+            plans.neighbour_rule(self.attrs, self._where)
         if chunk_rows < 1:
             raise StorageError(f"{self._where}: chunk_rows must be positive, got {chunk_rows}")
         self._chunk_rows = chunk_rows
@@ -230,7 +235,7 @@ class ShardWriter:
         obs = adj = None
         if self.schema_version == 1 or self._tar is not None:
             try:
-                obs, adj = plans.tokenize(plan, keep)
+                obs, adj = plans.tokenize(plan, keep, self._neighbours)
             except ValueError as error:  # what the plan checks leave to the tokenizer
                 raise StorageError(f"{where}: {error}") from None
             obs, adj = obs.reshape(-1, schema.NUM_TOKENS), adj.reshape(-1, schema.NUM_SLOTS)

@@ -46,11 +46,14 @@ def plans():
 
 
 def _write(root, plans, version: int, per_shard: int = 3, formats=storage.FORMATS,
-           labels=None) -> storage.Manifest:
-    manifest = storage.Manifest.create(root, CONFIG, val_fraction=0.0, schema_version=version)
+           labels=None, neighbours: str | None = None) -> storage.Manifest:
+    """A dataset of these plans; `neighbours` recorded in its config and shard attrs as the
+    pipeline records a rule (None: nothing recorded, as before the option)."""
+    rule = {} if neighbours is None else {"neighbours": neighbours}
+    manifest = storage.Manifest.create(root, {**CONFIG, **rule}, val_fraction=0.0, schema_version=version)
     for first in range(0, len(plans), per_shard):
         writer = storage.ShardWriter(root, f"shard-{first // per_shard:04d}", formats,
-                                     {**ATTRS, "config_hash": manifest.config_hash},
+                                     {**ATTRS, "config_hash": manifest.config_hash, **rule},
                                      chunk_rows=40, schema_version=version)
         for k, p in enumerate(plans[first:first + per_shard], start=first):
             action = p["moves"] if labels is None else labels[k]
@@ -60,14 +63,15 @@ def _write(root, plans, version: int, per_shard: int = 3, formats=storage.FORMAT
     return storage.Manifest.load(root)
 
 
-def _write_tokens_v1(root, plans) -> None:
+def _write_tokens_v1(root, plans, neighbours: str = "path") -> None:
     """The reference: v1 rows straight from tokenize_trajectory, as the pipeline made them."""
     manifest = storage.Manifest.create(root, CONFIG, val_fraction=0.0)
     for first in range(0, len(plans), 3):
         writer = storage.ShardWriter(root, f"shard-{first // 3:04d}", storage.FORMATS,
                                      {**ATTRS, "config_hash": manifest.config_hash}, chunk_rows=40)
         for p in plans[first:first + 3]:
-            obs, adj, action = tokenizer.Context(p["grid"], p["goals"]).tokenize_trajectory(p["paths"])
+            context = tokenizer.Context(p["grid"], p["goals"], neighbours=neighbours)
+            obs, adj, action = context.tokenize_trajectory(p["paths"])
             index = writer.add_instance(p["instance"])
             for t in p["keep"].tolist():
                 writer.add_sample(obs[t], action[t], adj[t], index, t)
@@ -108,6 +112,37 @@ def test_v2_plans_read_into_the_same_batches_as_v1_tokens(plans, v2_root, tmp_pa
     t = int(first["keep"][0])
     assert np.array_equal(ds[0]["obs"], obs[t]) and np.array_equal(ds[0]["adj"], adj[t])
     assert ds[0]["t"] == t
+
+
+def test_the_neighbour_rule_recorded_with_a_dataset_makes_its_tokens(plans, tmp_path):
+    """A dataset and its shards record the rule; v1 tokenizes with it on write, v2 on read
+    (both formats), old datasets and shards without it read as 'path'."""
+    _write_tokens_v1(tmp_path / "reference", plans, neighbours="manhattan")
+    reference = _batches(tmp_path / "reference", "zarr")
+    path_rule = _batches(_write(tmp_path / "path", plans, 2).dir, "zarr")
+    assert not _same(reference, path_rule)  # the maps' walls make the rules differ
+    for version in (1, 2):
+        manifest = _write(tmp_path / f"v{version}", plans, version, neighbours="manhattan")
+        assert manifest.neighbours == "manhattan" and manifest.shards[0]["attrs"]["neighbours"] == "manhattan"
+        for fmt in storage.FORMATS:
+            assert _same(_batches(manifest.dir, fmt), reference), (version, fmt)
+        assert storage.verify(manifest.dir).ok
+    assert storage.Manifest.load(tmp_path / "path").neighbours == "path"  # recorded nowhere: the default
+    assert storage.schema.DEFAULT_NEIGHBOURS == tokenizer.DEFAULT_NEIGHBOURS
+
+
+def test_a_shard_of_another_rule_than_its_dataset_fails_verify(plans, tmp_path):
+    _write(tmp_path, plans[:3], 2, formats=("zarr",), neighbours="manhattan")
+    edit_manifest(tmp_path, lambda data: data["config"].update(neighbours="path"))
+    assert any(f"shard '{SHARD}'" in e and "neighbours='manhattan', the dataset's rule is 'path'" in e
+               for e in _errors(tmp_path))
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_unknown_rule_in_shard_attrs_is_refused(tmp_path, version):
+    with pytest.raises(storage.StorageError, match=r"attrs\['neighbours'\] is 'euclid', not a neighbour rule"):
+        storage.ShardWriter(tmp_path, "s0", ("zarr",), {**ATTRS, "config_hash": "x", "neighbours": "euclid"},
+                            schema_version=version)
 
 
 def test_folders_of_both_schema_versions_read_as_one_stream(plans, tmp_path):
@@ -298,7 +333,8 @@ def test_stored_moves_replay_into_the_paths_and_jumps_are_refused(plans):
         mapf.actions_from_paths(jumped)
 
 
-def test_one_native_call_tokenizes_a_shards_samples_as_each_instance_alone(plans):
+@pytest.mark.parametrize("rule", tokenizer.NEIGHBOUR_RULES)
+def test_one_native_call_tokenizes_a_shards_samples_as_each_instance_alone(plans, rule):
     arrays = storage.plans.plan_arrays([storage.plans.Plan(p["grid"].obstacles, p["starts"], p["goals"], p["moves"])
                                         for p in plans[:4]])
     rng = np.random.default_rng(3)
@@ -306,11 +342,11 @@ def test_one_native_call_tokenizes_a_shards_samples_as_each_instance_alone(plans
     sample_instance = np.array([2, 2, 0, 3, 3, 3, 0, 1, 2])
     sample_t = np.array([int(rng.integers(len(plans[i]["moves"]))) for i in sample_instance])
     sample_t[1] = sample_t[0]
-    obs, adj = tokenizer.tokenize_samples(arrays, sample_instance, sample_t)
+    obs, adj = tokenizer.tokenize_samples(arrays, sample_instance, sample_t, neighbours=rule)
     expected_obs, expected_adj = [], []
     for i, t in zip(sample_instance, sample_t):
         p = plans[i]
-        o, a, _ = tokenizer.Context(p["grid"], p["goals"]).tokenize_steps(p["paths"], [t])
+        o, a, _ = tokenizer.Context(p["grid"], p["goals"], neighbours=rule).tokenize_steps(p["paths"], [t])
         expected_obs.append(o[0])
         expected_adj.append(a[0])
     assert np.array_equal(obs, np.concatenate(expected_obs)) and np.array_equal(adj, np.concatenate(expected_adj))
