@@ -1,4 +1,5 @@
-"""`training` command line: `fit` (train LC-MAPF) and `evaluate` (closed-loop rollouts)."""
+"""`training` command line: `fit` (train LC-MAPF), `evaluate` (closed-loop rollouts) and `scale`
+(the paper's large-scale experiment)."""
 
 from __future__ import annotations
 
@@ -73,11 +74,21 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return evaluation.run(args, MODEL_SUPPORT)
 
 
+def _add_scale(sub: argparse._SubParsersAction) -> None:
+    from training import large_scale
+
+    scale = sub.add_parser("scale", help="the paper's large-scale experiment: 256x256 random maps, 1,000+ agents",
+                           description=large_scale.__doc__.split("\n\n")[0])
+    large_scale.add_arguments(scale)
+    scale.set_defaults(run=large_scale.main)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="training", description="Train and evaluate LC-MAPF policies.")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_fit(sub)
     _add_evaluate(sub)
+    _add_scale(sub)
     return parser
 
 

@@ -24,6 +24,9 @@ from training.model import LCMAPF
 from training.versions import CHECKPOINT_KEY, check_compatible, read_checkpoint, tokenizer_version
 
 ENCODER_CHUNK_ROWS = 4096  # agent rows encoded at once: bounds activation memory on big maps
+# On CPU a chunk this small keeps its activations in cache: the shipped policy encodes 1,000
+# agents in 1.8x less CPU time than in one chunk, the same bits (docs/RESULTS.md section 7).
+CPU_ENCODER_CHUNK_ROWS = 128
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 PRETRAINED = "pretrained"  # the name that stands for the packaged policy (docs/RESULTS.md's recipe)
 
@@ -117,7 +120,8 @@ class Policy:
     def _logits(self, obs: torch.Tensor, adj: torch.Tensor, rounds: int | None, message_failure: float,
                 neighbor_limit: int | None, generator: torch.Generator | None) -> torch.Tensor:
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
-            latents = torch.cat([self.model.encoder(chunk.long()) for chunk in obs.split(ENCODER_CHUNK_ROWS)])
+            rows = CPU_ENCODER_CHUNK_ROWS if self.device.type == "cpu" else ENCODER_CHUNK_ROWS
+            latents = torch.cat([self.model.encoder(chunk.long()) for chunk in obs.split(rows)])
             return self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[-1]
 
 

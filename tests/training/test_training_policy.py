@@ -62,6 +62,7 @@ def test_probabilities_are_those_of_the_network_on_the_tokenizer_output(monkeypa
     probabilities = policy.episode(grid, goals).probabilities(starts, history, rounds=1)
     np.testing.assert_allclose(probabilities, expected, rtol=1e-5, atol=1e-7)
     monkeypatch.setattr(training.policy, "ENCODER_CHUNK_ROWS", 5)  # big instances are encoded in chunks
+    monkeypatch.setattr(training.policy, "CPU_ENCODER_CHUNK_ROWS", 5)  # smaller ones on CPU
     np.testing.assert_allclose(policy.probabilities(tokens, adjacency, rounds=1), expected, rtol=1e-5, atol=1e-7)
 
 
