@@ -21,6 +21,7 @@ from typing import Any, Iterable, Mapping
 from expert.solver import MODES as EXPERT_MODES
 from storage.schema import KNOWN_SCHEMA_VERSIONS
 from storage.writer import FORMATS
+from tokenizer.vocab import DEFAULT_NEIGHBOURS, NEIGHBOUR_RULES
 from mapf.config import (ConfigError, Values, check, checked, choice, collect, dataclass_schema, integer, items,
                          list_of, mapping, number, text)
 
@@ -78,6 +79,8 @@ class GenerateConfig:
     wait_cap_pool: int = checked(2000, POSITIVE)  # timesteps a pool gathers before the cap applies
     format: tuple[str, ...] = checked(FORMATS, list_of(choice(FORMATS, what="format"), unique=True))
     schema: int = checked(2, choice(SCHEMAS, what="storage schema"))  # 2 plans (~3 B per agent row), 1 tokens
+    # The tokenizer's neighbour rule (docs/tokenizer.md): "path" MAPF-GPT's, "manhattan" the LC-MAPF authors'.
+    neighbours: str = checked(DEFAULT_NEIGHBOURS, choice(NEIGHBOUR_RULES, what="neighbour rule"))
     shard_size: int = checked(512, POSITIVE)  # samples per shard (with `samples`)
     shard_instances: int = checked(16, POSITIVE)  # kept instances per shard (with `instances`)
     seed: int = checked(0, integer(minimum=0))
@@ -104,11 +107,14 @@ class GenerateConfig:
 
     def content(self) -> dict[str, Any]:
         """The fields that decide the dataset, as plain JSON values; `schema` is stored as
-        "schema_version", the key datasets made before schema 2 carry (so their hash holds)."""
+        "schema_version", the key datasets made before schema 2 carry (so their hash holds), and
+        `neighbours` only when it is not the default (storage.Manifest.neighbours reads it)."""
         values = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
                   if f.name not in RUN_FIELDS and f.name != "schema"
                   and not (f.name in LATER_FIELDS and getattr(self, f.name) == f.default)}
         values["schema_version"] = self.schema
+        if self.neighbours == DEFAULT_NEIGHBOURS:  # as datasets made before the option: their hash holds
+            del values["neighbours"]
         return values
 
     def to_dict(self) -> dict[str, Any]:

@@ -163,7 +163,8 @@ class _Run:
         config = self.config
         remote = ray.remote(run_shard).options(num_cpus=1, max_retries=config.retries,
                                                retry_exceptions=list(TRANSIENT_ERRORS))  # fmt: skip
-        attrs = {"config_hash": self.manifest.config_hash, "tokenizer_version": self.prepared.content["tokenizer_version"]}
+        attrs = {"config_hash": self.manifest.config_hash, "tokenizer_version": self.prepared.content["tokenizer_version"],
+                 "neighbours": config.neighbours}  # the rule the shard's tokens are (or are regenerated) with
         hashes = ray.put(self.prepared.benchmark_hashes)
         relabel = self.prepared.relabel
         if relabel is not None:  # compile the policy where each worker plays enough episodes

@@ -17,6 +17,7 @@ max_episode_steps: 128        # plans longer than this are dropped
 max_wait_fraction: null       # e.g. 0.2: drop the most wait-heavy timesteps until waits <= 20%
 format: [zarr, webdataset]
 schema: 2                     # storage schema: 2 (plans, ~3 B per agent row) or 1 (tokens, ~76 B)
+neighbours: path              # the tokenizer's neighbour rule: path (MAPF-GPT's) or manhattan (the LC-MAPF authors')
 shard_size: 512               # samples per shard (bounds a worker's memory)
 shard_instances: 16           # kept instances per shard, when sized by `instances`
 seed: 0

@@ -30,6 +30,7 @@ max_wait_fraction: 0.2
 wait_cap_scope: pooled        # the cap over the timesteps of several instances (the authors' buffer) ...
 wait_cap_pool: 2000           # ... of at least 2,000 timesteps
 format: [zarr, webdataset]
+neighbours: manhattan         # the authors' generator's slots: nearest by |drow|+|dcol|, reachable or not
 shard_size: 4096
 shard_instances: 16
 seed: 0

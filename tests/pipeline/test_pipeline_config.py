@@ -131,3 +131,17 @@ def test_content_ignores_run_settings_and_follows_content(resolve):
     assert base.content() != other.content()
     assert "workers" not in base.content() and "out" not in base.content()
     assert base.to_dict()["out"] == "./data/default"
+
+
+def test_the_neighbour_rule_is_content_and_the_default_keeps_earlier_hashes():
+    """`neighbours` decides the tokens, so a non-default rule is in the manifest's content; the
+    default is left out, so a dataset made before the option continues with the same hash."""
+    default = GenerateConfig()
+    assert default.neighbours == "path" and "neighbours" not in default.content()
+    manhattan = load_config(overrides=["neighbours=manhattan"])[0]
+    assert manhattan.content() == {**default.content(), "neighbours": "manhattan"}
+    assert load_config(CONFIGS / "lcmapf.yaml")[0].neighbours == "manhattan"
+    earlier = {k: v for k, v in default.to_dict().items() if k != "neighbours"}  # a manifest before the option
+    assert GenerateConfig.from_dict(earlier) == default
+    with pytest.raises(ConfigError, match="--set neighbours: unknown neighbour rule 'euclid'"):
+        load_config(overrides=["neighbours=euclid"])

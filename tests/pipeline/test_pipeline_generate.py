@@ -8,6 +8,7 @@ import shutil
 from contextlib import redirect_stdout
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import storage
@@ -212,3 +213,33 @@ def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
     assert samples[1, "zarr"] and all(s == samples[1, "zarr"] for s in samples.values())
     sizes = {s: storage.Manifest.load(tmp_path / f"v{s}").totals["bytes"]["zarr"] for s in (1, 2)}
     assert sizes[2] < sizes[1]
+
+
+def test_the_authors_neighbour_rule_is_recorded_and_makes_the_tokens(tmp_path, local_ray):
+    """`neighbours: manhattan` reaches the manifest and every shard; schema 1 tokenizes with it,
+    schema 2 regenerates with it, and the tokens are the tokenizer's under that rule."""
+    import tokenizer
+    from storage.shards import ZarrShard
+
+    args = ["--maps", "mazes", "--instances", "2", "--shard-instances", "2", *COMMON, "--set", "neighbours=manhattan"]
+    samples = {}
+    for schema in (1, 2):
+        out = tmp_path / f"v{schema}"
+        with redirect_stdout(io.StringIO()):
+            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(out)]) == 0
+            assert run_main(["verify", str(out)]) == 0
+        manifest = storage.Manifest.load(out)
+        assert manifest.neighbours == manifest.config["neighbours"] == "manhattan"
+        assert {entry["attrs"]["neighbours"] for entry in manifest.shards} == {"manhattan"}
+        samples[schema] = _samples(out, "zarr")
+    assert samples[1] == samples[2]
+    shard = ZarrShard(tmp_path / "v2", storage.Manifest.load(tmp_path / "v2").shards[0])
+    block = shard.read(0, shard.num_samples)
+    for rule, same in (("manhattan", True), ("path", False)):  # mazes: the rules differ behind walls
+        expected = []
+        for i, t in zip(shard.sample_instance.tolist(), shard.sample_t.tolist()):
+            plan = shard.plans.plan(i)
+            context = tokenizer.Context(plan.obstacles, plan.goals, neighbours=rule)
+            expected.append(context.tokenize_steps(plan.positions(), [t])[:2])
+        obs, adj = (np.concatenate([e[k][0] for e in expected]) for k in (0, 1))
+        assert (np.array_equal(block.obs, obs) and np.array_equal(block.adj, adj)) == same, rule
