@@ -37,7 +37,7 @@ from evaluation.shield import SHIELDS
 from evaluation.suites import BenchmarkError, default_benchmark_dir, load_suite, Suite, SUITE_NAMES
 from evaluation.summary import episode_key, format_table, summarize, variant_label
 from evaluation.variants import compile_setting, ModelSupport, POLICY_KINDS, PolicySpec, SHIELDED_KINDS, should_compile
-from mapf import config
+from mapf import config, faults
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text, package_version
 
@@ -451,7 +451,8 @@ def _play(settings: Settings, jobs: Sequence[Job], finished: dict[tuple, dict[st
                        gpu=on_gpu) as runner, \
             tqdm(total=total, initial=total - len(jobs), desc="episodes", unit="ep", disable=not progress,
                  file=sys.stderr) as bar, \
-            open(settings.out / EPISODES_FILE, "a") as log:
+            open(settings.out / EPISODES_FILE, "a") as episodes:
+        log = faults.writer("episodes", episodes)  # tests: a kill or a full disk mid-line
         for result in runner.run(jobs):
             job = settings.jobs[result.index]
             if result.row is None:
@@ -462,6 +463,7 @@ def _play(settings: Settings, jobs: Sequence[Job], finished: dict[tuple, dict[st
             else:
                 log.write(json.dumps(result.row) + "\n")
                 log.flush()
+                faults.reached("episode")  # tests: a kill between two rows, the next ones in play
                 finished[episode_key(result.row)] = result.row
                 if result.trajectory is not None:
                     _write_animation(settings.out, job.instance, result.trajectory)

@@ -10,6 +10,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Iterator
 
+from mapf import faults
+
 TMP_MARK = ".tmp-"  # in the name of every unfinished file or folder: `.NAME.tmp-PID`
 
 
@@ -30,6 +32,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         if tmp.is_file():
             with open(tmp, "rb") as written:
                 os.fsync(written.fileno())
+        faults.reached(f"replace:{path.name}")  # tests: a kill between the whole new file and the rename
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

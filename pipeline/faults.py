@@ -1,14 +1,16 @@
-"""Fault injection for tests of the retry path: `LCMAPF_FAIL_SHARD=<shard>:<times>[:crash]`.
+"""Fault injection for tests of the retry path: `LCMAPF_FAIL_SHARD=<shard>:<times>[:crash|enospc]`.
 
 The named shard's task fails on its first `<times>` attempts: it raises an exception, or with
 `crash` its worker process dies mid-shard (after the first instance is written), as in an
-out-of-memory kill. Several shards: separate the entries with commas. Attempts are counted in
+out-of-memory kill, or with `enospc` it raises "No space left on device" there, as on a full
+disk. (Faults at named points of any command: `mapf.faults`.) Several shards: separate the entries with commas. Attempts are counted in
 a file under the system temporary folder, keyed by the dataset folder, because a retried task
 starts in a fresh process; the driver removes the counters when the run ends.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import tempfile
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ENV_VAR = "LCMAPF_FAIL_SHARD"
-MODES = ("raise", "crash")
+MODES = ("raise", "crash", "enospc")
 CRASH_EXIT_CODE = 77
 
 
@@ -41,6 +43,8 @@ class Fault:
             return
         if self.mode == "crash":
             os._exit(CRASH_EXIT_CODE)
+        if self.mode == "enospc":
+            raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} (injected in shard {self.shard}, {ENV_VAR})")
         raise InjectedFault(f"injected failure {attempt} of {self.times} in shard {self.shard} ({ENV_VAR})")
 
 
@@ -58,7 +62,7 @@ def parse_faults(spec: str | None, dataset_dir: str | Path) -> dict[str, Fault]:
     for entry in spec.split(","):
         parts = entry.strip().split(":")
         if len(parts) not in (2, 3) or not parts[0] or not parts[1].isdigit() or (len(parts) == 3 and parts[2] not in MODES):
-            raise ValueError(f"{ENV_VAR}: bad entry {entry!r}; expected <shard>:<times>[:crash], e.g. mazes-00001:1")
+            raise ValueError(f"{ENV_VAR}: bad entry {entry!r}; expected <shard>:<times>[:crash|enospc], e.g. mazes-00001:1")
         shard, times, mode = parts[0], int(parts[1]), parts[2] if len(parts) == 3 else "raise"
         faults[shard] = Fault(shard, times, mode, folder / shard)
     return faults

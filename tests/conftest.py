@@ -5,6 +5,7 @@ outside the repository)."""
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import pytest
@@ -45,3 +46,14 @@ def _scenario_file(suite: mapf.PogemaSuite) -> str:
 def pogema_layout_benchmark(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The packaged benchmark as a pogema-benchmark folder (`01-random/`, ... `05-puzzles/`)."""
     return write_pogema_layout(PACKED_BENCHMARK, tmp_path_factory.mktemp("pogema-benchmark"))
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """One local Ray for every in-process run (its start-up costs seconds); the driver reuses it."""
+    import ray
+
+    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=100 * 2**20,
+             logging_level=logging.WARNING)  # fmt: skip
+    yield ray
+    ray.shutdown()
