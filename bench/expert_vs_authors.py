@@ -4,14 +4,17 @@ objective, as their dataset_generator/gt_data_collectoy.py runs it), on the same
 those `configs/generate/lcmapf.yaml` draws (its map types and mix, 32 agents, its seeds).
 
     python bench/expert_vs_authors.py --authors-lacam0 /tmp/ddg/lacam0 [--instances 24] [--budgets 1000,3000,10000]
+    python bench/expert_vs_authors.py --authors-lacam0 DIR --instances 8 --budgets 3000 --authors-seconds 40
 
 `--authors-lacam0 DIR`: a folder holding the authors' pybind11 module `lacam_py` built from their
 lacam0/ (lacam_py.cpp and src/, C++17 -O3, as their cppimport header sets); nothing of theirs is
 in this repository. Both experts' plans are checked with mapf.validate_plan and scored the same
 way: SoC (each agent's last arrival on its goal, summed: POGEMA's and the authors' objective) and
 sum of loss (our planner's objective), over the sum of start-goal distances (LB). The clock of
-the authors' expert is wall time on a shared machine: the table reports the CPU share its
-solves got. Prints a table and writes bench/results/expert_vs_authors.json.
+the authors' expert is wall time on a shared machine: the table reports the CPU seconds and the
+CPU share its solves got, and `--authors-seconds` gives it a longer clock, so that on a loaded
+machine it still gets the CPU time a quiet one gives it in 10 s. Prints a table and writes
+bench/results/expert_vs_authors.json (expert_vs_authors_<S>s.json for another clock).
 """
 
 from __future__ import annotations
@@ -75,12 +78,12 @@ def ours(drawn: DrawnInstance, budget: int) -> dict:
     return {"solved": True, "wall_s": wall, "cpu_s": cpu, **scores(drawn, np.asarray(solution.paths))}
 
 
-def authors(module, drawn: DrawnInstance) -> dict:
+def authors(module, drawn: DrawnInstance, seconds: float) -> dict:
     """lacam0 as LaCAM0Inference calls it (anytime, swap, hindrance, SoC objective, seed 0)."""
     instance = drawn.instance
     solver = module.LaCAM()
     solver.init(instance.grid.obstacles.astype(int).tolist(), [tuple(map(int, p)) for p in instance.starts],
-                [tuple(map(int, p)) for p in instance.goals], time_limit_sec=AUTHORS_SECONDS,
+                [tuple(map(int, p)) for p in instance.goals], time_limit_sec=seconds,
                 multi_thread_dist_init=False, anytime=True, pibt_swap=True, pibt_hindrance=True, verbose=0,
                 makespan_objective=False)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -101,6 +104,7 @@ def summary(rows: list[dict]) -> dict:
             "soc_over_lb": total("soc") / total("lower_bound") if solved else None,
             "sum_of_loss_over_lb": total("sum_of_loss") / total("lower_bound") if solved else None,
             "mean_wall_s": sum(r["wall_s"] for r in rows) / len(rows),
+            "mean_cpu_s": sum(r["cpu_s"] for r in rows) / len(rows),
             "cpu_share": sum(r["cpu_s"] for r in rows) / max(1e-9, sum(r["wall_s"] for r in rows))}
 
 
@@ -109,6 +113,8 @@ def main() -> None:
     parser.add_argument("--authors-lacam0", required=True, metavar="DIR", help="folder with the built lacam_py module")
     parser.add_argument("--instances", type=int, default=24)
     parser.add_argument("--budgets", default="1000,3000,10000,30000", help="our planner iterations, comma-separated")
+    parser.add_argument("--authors-seconds", type=float, default=AUTHORS_SECONDS, metavar="S",
+                        help=f"the authors' clock (default: theirs, {AUTHORS_SECONDS:g} s)")
     args = parser.parse_args()
     folder = Path(args.authors_lacam0)
     if not folder.is_dir():
@@ -124,24 +130,26 @@ def main() -> None:
     info = benchlib.machine()
     drawn = instances(args.instances)
     per_instance: dict[str, list[dict]] = {f"ours {b:,} iterations": [] for b in budgets}
-    per_instance[f"authors' lacam0, {AUTHORS_SECONDS:g} s"] = []
+    theirs = f"authors' lacam0, {args.authors_seconds:g} s"
+    per_instance[theirs] = []
     for i, one in enumerate(drawn):
         for budget in budgets:
             per_instance[f"ours {budget:,} iterations"].append({"seed": one.seeds.seed, **ours(one, budget)})
-        per_instance[f"authors' lacam0, {AUTHORS_SECONDS:g} s"].append({"seed": one.seeds.seed, **authors(module, one)})
+        per_instance[theirs].append({"seed": one.seeds.seed, **authors(module, one, args.authors_seconds)})
         print(f"instance {i + 1}/{len(drawn)} ({one.map_type}) done", file=sys.stderr, flush=True)
     table = {name: summary(rows) for name, rows in per_instance.items()}
     print(f"## Expert labels against the authors' (lcmapf.yaml's instances, {drawn[0].agents} agents; "
           f"{benchlib.machine_text(info)}, load {info['load_average_1min']:.1f})\n")
-    print("| expert | solved | SoC / LB | sum of loss / LB | s per instance (wall) | CPU share |")
-    print("|---|---|---|---|---|---|")
+    print("| expert | solved | SoC / LB | sum of loss / LB | s per instance (wall) | CPU s per instance | CPU share |")
+    print("|---|---|---|---|---|---|---|")
     for name, s in table.items():
         ratio = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
         print(f"| {name} | {s['solved']}/{s['instances']} | {ratio(s['soc_over_lb'])} | "
-              f"{ratio(s['sum_of_loss_over_lb'])} | {s['mean_wall_s']:.3f} | {s['cpu_share']:.2f} |")
-    out = benchlib.write_results("expert_vs_authors", {
+              f"{ratio(s['sum_of_loss_over_lb'])} | {s['mean_wall_s']:.3f} | {s['mean_cpu_s']:.3f} | {s['cpu_share']:.2f} |")
+    name = "expert_vs_authors" + ("" if args.authors_seconds == AUTHORS_SECONDS else f"_{args.authors_seconds:g}s")
+    out = benchlib.write_results(name, {
         "instances": [{"map_type": d.map_type, "seed": d.seeds.seed, "agents": d.agents} for d in drawn],
-        "authors_seconds": AUTHORS_SECONDS, "budgets": budgets, "summary": table, "per_instance": per_instance},
+        "authors_seconds": args.authors_seconds, "budgets": budgets, "summary": table, "per_instance": per_instance},
         info=info)
     print(f"\nwrote {out}")
 

@@ -22,6 +22,8 @@ from pipeline.stats import ShardStats
 from storage.plans import Plan, tokenize
 from tokenizer.vocab import TOKENIZER_VERSION
 
+from pipeline_helpers import run_main
+
 
 def test_the_worst_window_is_the_first_of_the_largest_jumps_above_the_threshold():
     assert worst_window([20, 21, 30, 31, 40], window=16, jump=3) == 16  # jumps 1, 9, 1, 9
@@ -165,3 +167,48 @@ def test_the_relabelled_data_takes_its_share_of_every_batch_and_resumes_exactly(
 
 def torch_equal(a, b) -> bool:
     return a.shape == b.shape and bool((a == b).all())
+
+
+# --- the loop ------------------------------------------------------------------------------------
+
+@pytest.mark.heavy
+def test_a_ddg_loop_runs_from_the_embedded_defaults_and_resumes_after_a_kill(tmp_path, capsys):
+    """`pipeline dagger` with relabel.mode ddg and the authors' share, everything else embedded
+    but the sizes: killed (SIGKILL, with its Ray) once the relabelling has started, the same
+    command finishes the loop, the round fitting on the expert data with the relabelled data
+    at 25 % of every batch."""
+    import json
+    import time
+
+    from test_pipeline_dagger import TINY
+    from pipeline_helpers import kill_session, start_cli
+
+    out = tmp_path / "loop"
+    argv = ["dagger", "--out", str(out), *TINY, "--set", "relabel.mode=ddg", "--set", "relabel.share=0.25",
+            "--set", "relabel.fast_iterations=100", "--set", 'expert.set=["maps=random","samples=120",'
+            '"shard_size=60","agents=4,8","max_iterations=300","format=zarr"]']
+    log = tmp_path / "first.log"
+    process = start_cli(argv, log)
+    deadline = time.monotonic() + 900
+    while "round_1/relabel" not in json.loads((out / "dagger.json").read_text() if (out / "dagger.json").is_file()
+                                              else "{}").get("configs", {}):
+        if process.poll() is not None or time.monotonic() > deadline:
+            kill_session(process.pid)
+            pytest.fail(f"the loop ended or stalled before relabelling:\n{log.read_text()[-3000:]}")
+        time.sleep(0.1)
+    kill_session(process.pid)
+    process.wait()
+    state = json.loads((out / "dagger.json").read_text())
+    assert sorted(state["stages"]) == ["expert", "round_0/fit", "round_0/select"], log.read_text()[-3000:]
+
+    assert run_main(argv) == 0
+    err = capsys.readouterr().err
+    for stage in ("expert", "round_0/fit", "round_0/select"):
+        assert f"[dagger] {stage}: done" in err
+    relabelled = out / "round_1" / "relabel"
+    assert f"training data: {relabelled} at 25% of every batch, {out / 'expert'} the rest" in err
+    state = json.loads((out / "dagger.json").read_text())
+    assert state["result"]["rounds"][1]["data"] == [str(out / "expert"), str(relabelled)]
+    relabel = storage.Manifest.load(relabelled).config["relabel"]
+    assert (relabel["mode"], relabel["share"], relabel["window"], relabel["expert_steps"]) == ("ddg", 0.25, 16, 32)
+    assert run_main(["verify", str(relabelled)]) == 0
