@@ -31,6 +31,7 @@ import mapf
 from expert.solver import MODES as EXPERT_MODES
 from evaluation.baselines import load_published, PublishedResults, REFERENCE_ALGORITHM, soc_ratio
 from evaluation.cluster import ClusterError, check_address
+from evaluation.episode import HISTORIES
 from evaluation.plots import soc_ratio_plot, success_rate_plot
 from evaluation.runner import EpisodeRunner, episode_seed, Job
 from evaluation.shield import SHIELDS
@@ -40,6 +41,7 @@ from evaluation.variants import compile_setting, ModelSupport, POLICY_KINDS, Pol
 from mapf import config, faults
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text, package_version
+from tokenizer.vocab import NEIGHBOUR_RULES
 
 NUM_SLOTS = 13  # adjacency width (docs/design.md, tokens): the largest useful neighbour limit
 
@@ -75,6 +77,10 @@ SCHEMA: dict[str, config.Setting] = {
     "sample": config.Setting(False, config.boolean()),
     "temperature": config.Setting((1.0,), config.list_of(config.number(0.0, low_open=True))),
     "compile": config.Setting("auto", compile_setting),
+    # The observation: the tokenizer's neighbour rule ("checkpoint": the one it was trained on)
+    # and what the move history holds ("executed" moves, or the "intended" actions).
+    "neighbours": config.Setting("checkpoint", config.choice(("checkpoint", *NEIGHBOUR_RULES), what="neighbour rule")),
+    "history": config.Setting("executed", config.choice(HISTORIES, what="history")),
     "seed": config.Setting(0, config.integer(minimum=0)),
     "workers": config.Setting(1, config.integer(minimum=1)),
     "threads": config.Setting(1, config.integer(minimum=1)),
@@ -88,7 +94,8 @@ SCHEMA: dict[str, config.Setting] = {
     "animate": config.Setting(None, config.text(optional=True)),
     "plots": config.Setting(True, config.boolean()),
 }
-MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample", "temperature", "compile")
+MODEL_ONLY = ("checkpoint", "comm_rounds", "message_failure", "neighbor_limit", "sample", "temperature", "compile",
+              "neighbours", "history")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,6 +125,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sampling.add_argument("--argmax", dest="sample", action="store_const", const=False, help="most likely action (default)")
     model.add_argument("--temperature", help="with --sample: draw from the probabilities to the power 1/T, "
                                              "renormalised (T < 1 sharpens towards argmax; default 1)")
+    model.add_argument("--neighbours", help="the tokenizer's neighbour rule: checkpoint (default: the one it was "
+                                            "trained on), path (MAPF-GPT's) or manhattan (the LC-MAPF authors')")
+    model.add_argument("--history", help="what each agent's last five moves hold: executed (default: the moves "
+                                         "made, the paper's text) or intended (the actions chosen, the authors' wrapper)")
     model.add_argument("--device", help="torch device for the model (default cpu)")
     model.add_argument("--compile", help="true, false or auto (default): torch.compile the network; auto when each "
                                          "worker plays at least 16 model episodes (a warm-up of seconds, then ~1.6x "
@@ -180,7 +191,9 @@ def _model_variants(s: config.Values, expert: dict[str, Any], model: ModelSuppor
     variants = [
         PolicySpec(kind="model", checkpoint=str(checkpoint), device=s["device"],
                    comm_rounds=r, message_failure=p, neighbor_limit=k, shield=s["shield"],
-                   sample=bool(s["sample"]), temperature=t, model_builder=model.build, **expert)
+                   sample=bool(s["sample"]), temperature=t, model_builder=model.build,
+                   neighbours=None if s["neighbours"] == "checkpoint" else s["neighbours"], history=s["history"],
+                   **expert)
         for r, p, k, t in itertools.product(s["comm_rounds"], s["message_failure"], s["neighbor_limit"],
                                             s["temperature"])
     ]
@@ -347,6 +360,7 @@ def run_identity(settings: Settings) -> dict[str, Any]:
     return {
         "benchmark": str(settings.benchmark.resolve()),
         "checkpoint_sha256": _sha256(Path(model.checkpoint)) if model else None,
+        "observation": {"neighbours": model.neighbours or "checkpoint", "history": model.history} if model else None,
         "expert": None if expert is None else {"time_limit": expert.expert_time_limit, "mode": expert.expert_mode,
                                                "iterations": expert.expert_iterations},
     }

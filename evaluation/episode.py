@@ -3,7 +3,9 @@
 The loop is the same for every policy: each step the policy sees the current positions and
 every agent's last five moves (what the observation tokens need), returns one action per
 agent, and the simulator applies POGEMA's collision rules. Moves in the history are the
-ACTUAL position changes, so an action cancelled by a collision is remembered as a wait.
+ACTUAL position changes, so an action cancelled by a collision is remembered as a wait (the
+paper's text; `history="intended"` keeps the action each agent chose instead, as the LC-MAPF
+authors' environment wrapper does).
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ import mapf
 
 HISTORY_LENGTH = 5
 NO_MOVE = -1  # history entry before the episode had five steps (token `n`)
+# What an agent's history holds: the move it made ("executed", the default) or the action it
+# chose, whether or not a collision cancelled it ("intended").
+HISTORIES = ("executed", "intended")
 
 
 class EvalPolicy(Protocol):
@@ -54,11 +59,16 @@ class Episode:
     trajectory: np.ndarray | None  # positions int64 [T+1, N, 2] when recorded
 
 
-def run_episode(policy: EvalPolicy, instance: mapf.Instance, seed: int, *, record: bool = False) -> Episode:
-    """Play one episode of `instance` with `policy`; deterministic for a given seed."""
+def run_episode(policy: EvalPolicy, instance: mapf.Instance, seed: int, *, record: bool = False,
+                history: str = "executed") -> Episode:
+    """Play one episode of `instance` with `policy`; deterministic for a given seed. `history`:
+    what the policy sees as each agent's last moves (HISTORIES)."""
+    if history not in HISTORIES:
+        raise ValueError(f"history must be one of {', '.join(HISTORIES)}, got {history!r}")
+    intended = history == "intended"
     start_time = time.perf_counter()
     sim = mapf.Simulator(instance.grid, instance.starts, instance.goals, max_episode_steps=instance.max_episode_steps)
-    history = empty_history(instance.agents)
+    recent = empty_history(instance.agents)
     decision_time = 0.0
     positions = np.array(sim.positions, dtype=np.int64)
     trajectory = [positions] if record else None
@@ -67,10 +77,10 @@ def run_episode(policy: EvalPolicy, instance: mapf.Instance, seed: int, *, recor
     decision_time += time.perf_counter() - tic
     while not sim.done:
         tic = time.perf_counter()
-        actions = np.asarray(policy.act(positions, history), dtype=np.int64)
+        actions = np.asarray(policy.act(positions, recent), dtype=np.int64)
         decision_time += time.perf_counter() - tic
         after = np.array(sim.step(actions), dtype=np.int64)
-        history = push_history(history, mapf.moves_between(positions, after))
+        recent = push_history(recent, actions if intended else mapf.moves_between(positions, after))
         positions = after
         if trajectory is not None:
             trajectory.append(positions)

@@ -70,7 +70,8 @@ class EpisodeWorker:
     def _play(self, job: Job) -> JobResult:
         if job.policy not in self._policies:
             self._policies[job.policy] = build_policy(job.policy)
-        episode = run_episode(self._policies[job.policy], job.instance, job.seed, record=job.record)
+        episode = run_episode(self._policies[job.policy], job.instance, job.seed, record=job.record,
+                              history=job.policy.history)
         row = job.row_fields()
         row.update({k: v.item() if isinstance(v, np.generic) else v for k, v in episode.metrics.items()})
         row["runtime"] = episode.runtime

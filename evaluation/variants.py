@@ -32,6 +32,8 @@ class PolicySpec:
     sample: bool = False  # sample actions from the policy's distribution instead of argmax
     temperature: float = 1.0  # sampled: from probabilities ** (1 / T), renormalised
     compile: bool = False  # torch.compile the network (same actions up to float rounding, faster)
+    neighbours: str | None = None  # the tokenizer's neighbour rule; None: the checkpoint's (as it was trained)
+    history: str = "executed"  # the moves made, or "intended": the actions chosen (episode.HISTORIES)
     expert_time_limit: float = 1.0
     expert_mode: str = "lacam*"
     expert_iterations: int | None = None

@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from evaluation.held_out import success_rate
 from training.policy import ModelPolicy, Policy
+from training.versions import neighbours_of
 
 
 class Throughput(L.Callback):
@@ -143,7 +144,8 @@ class ClosedLoopSuccess(_OnOptimizerStep):
         was_training = pl_module.training
         pl_module.eval()
         with torch.no_grad():
-            player = ModelPolicy(Policy(pl_module.model, device=pl_module.device), sample=self.sample)
+            policy = Policy(pl_module.model, device=pl_module.device, neighbours=neighbours_of(pl_module.metadata))
+            player = ModelPolicy(policy, sample=self.sample)
             rate = success_rate(player, self._instances)
         pl_module.train(was_training)
         if trainer.logger is not None:

@@ -22,7 +22,8 @@ from training.data import ShardDataModule, dataset_identity
 from training.module import LCMAPFModule
 from training.checkpoint_io import AtomicCheckpointIO
 from training.runs import Examined, RunTarget, newest_checkpoint, resolve_run, version_dirs
-from training.versions import CHECKPOINT_KEY, IncompatibleCheckpoint, check_compatible, read_checkpoint, run_metadata
+from training.versions import (CHECKPOINT_KEY, IncompatibleCheckpoint, check_compatible, dataset_neighbours,
+                               read_checkpoint, run_metadata)
 
 # What must agree between a checkpoint and the run that resumes it (the rest of the config,
 # e.g. max_steps or the learning rate, may change): formats, the network, the data stream.
@@ -52,9 +53,10 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
         manifest_id, schema_version = dataset_identity(data_path)
         manifests = load_all(data_path if isinstance(data_path, list) else [data_path])
         check_present(manifests, config["data"]["format"])
+        neighbours = dataset_neighbours(manifests)  # the network learns, and later plays, this observation
     except (StorageError, OSError) as error:
         raise FitError(f"dataset {' + '.join(data_path) if isinstance(data_path, list) else data_path}: {error}") from None
-    metadata = run_metadata(config, manifest_id, schema_version)
+    metadata = run_metadata(config, manifest_id, schema_version, neighbours)
     try:
         target = resolve_run(config["run_dir"], config["name"], resume, lambda path: _examine(path, metadata))
     except FileNotFoundError as error:

@@ -19,9 +19,10 @@ import torch
 import mapf
 from evaluation.shield import check_shield, make_shield, obstacles_of
 from evaluation.variants import ModelSupport, PolicySpec
+from storage.schema import DEFAULT_NEIGHBOURS
 from training.config import ModelConfig
 from training.model import LCMAPF
-from training.versions import CHECKPOINT_KEY, check_compatible, read_checkpoint, tokenizer_version
+from training.versions import CHECKPOINT_KEY, check_compatible, neighbours_of, read_checkpoint, tokenizer_version
 
 ENCODER_CHUNK_ROWS = 4096  # agent rows encoded at once: bounds activation memory on big maps
 # On CPU a chunk this small keeps its activations in cache: the shipped policy encodes 1,000
@@ -39,8 +40,9 @@ def checkpoint_file(name: str | Path) -> Path:
     return Path(name)
 
 
-def model_from_checkpoint(path: str | Path) -> LCMAPF:
-    """The network stored in a `training fit` checkpoint, after checking the tokenizer version."""
+def network_from_checkpoint(path: str | Path) -> tuple[LCMAPF, dict[str, Any]]:
+    """The network stored in a `training fit` checkpoint and the checkpoint's metadata, after
+    checking the tokenizer version."""
     checkpoint = read_checkpoint(path)
     saved = checkpoint.get(CHECKPOINT_KEY)
     check_compatible(saved, {"tokenizer_version": tokenizer_version()}, str(path), keys=("tokenizer_version",))
@@ -48,7 +50,12 @@ def model_from_checkpoint(path: str | Path) -> LCMAPF:
     prefix = "model."
     weights = {k[len(prefix):]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)}
     model.load_state_dict(weights)
-    return model
+    return model, saved
+
+
+def model_from_checkpoint(path: str | Path) -> LCMAPF:
+    """The network stored in a `training fit` checkpoint, after checking the tokenizer version."""
+    return network_from_checkpoint(path)[0]
 
 
 class Policy:
@@ -56,11 +63,14 @@ class Policy:
     action depends on its own observation and the messages of its adjacency only)."""
 
     def __init__(self, model: LCMAPF, device: str | torch.device = "cpu", bf16: bool = False,
-                 compile: bool = False) -> None:
+                 compile: bool = False, neighbours: str = DEFAULT_NEIGHBOURS) -> None:
         """`compile`: `torch.compile` the network for any number of agents (dynamic shapes): the
         first steps of a process take seconds to compile (~10 s with torch's on-disk cache warm,
         ~30 s cold), then a step runs ~1.6x faster on CPU (docs/benchmarks/rollout.md); worth it
-        for many episodes. The outputs equal the eager network's to float rounding."""
+        for many episodes. The outputs equal the eager network's to float rounding.
+        `neighbours`: the tokenizer's neighbour rule of the observations it was trained on
+        ('path' or 'manhattan'; `load` takes the checkpoint's), used by `episode`."""
+        self.neighbours = neighbours
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.bf16 = bf16
@@ -71,8 +81,10 @@ class Policy:
     @classmethod
     def load(cls, ckpt_path: str | Path, device: str | torch.device = "cpu", bf16: bool = False,
              compile: bool = False) -> "Policy":
-        """The network of a checkpoint file, or of `"pretrained"`: the policy the package ships."""
-        return cls(model_from_checkpoint(checkpoint_file(ckpt_path)), device, bf16, compile)
+        """The network of a checkpoint file, or of `"pretrained"`: the policy the package ships,
+        observing with the neighbour rule it was trained on."""
+        model, saved = network_from_checkpoint(checkpoint_file(ckpt_path))
+        return cls(model, device, bf16, compile, neighbours=neighbours_of(saved))
 
     def save(self, path: str | Path) -> None:
         """A weights-only checkpoint (no optimizer or data-stream state, a fraction of the size)
@@ -80,13 +92,16 @@ class Policy:
         from training.versions import run_metadata
 
         weights = {f"model.{k}": v.cpu() for k, v in self.model.state_dict().items()}
-        torch.save({"state_dict": weights, CHECKPOINT_KEY: run_metadata({"model": self.model.config.to_dict()}, None)},
-                   path)
+        metadata = run_metadata({"model": self.model.config.to_dict()}, None, neighbours=self.neighbours)
+        torch.save({"state_dict": weights, CHECKPOINT_KEY: metadata}, path)
 
-    def episode(self, grid: Any, goals: np.ndarray, distances: Any = None) -> "PolicyEpisode":
+    def episode(self, grid: Any, goals: np.ndarray, distances: Any = None,
+                neighbours: str | None = None) -> "PolicyEpisode":
+        """Bound to one instance; `neighbours` overrides the policy's own neighbour rule."""
         import tokenizer
 
-        return PolicyEpisode(self, tokenizer.Context(grid, goals, distances=distances))
+        rule = self.neighbours if neighbours is None else neighbours
+        return PolicyEpisode(self, tokenizer.Context(grid, goals, distances=distances, neighbours=rule))
 
     def act(self, grid: Any, positions: np.ndarray, goals: np.ndarray, history: np.ndarray,
             rng: np.random.Generator | None = None, argmax: bool = True, **options: Any) -> np.ndarray:
@@ -191,7 +206,10 @@ class ModelPolicy:
         shield: str | None = None,
         sample: bool = False,
         temperature: float = 1.0,
+        neighbours: str | None = None,
     ) -> None:
+        """`neighbours`: the tokenizer's neighbour rule, None for the policy's own (the one it
+        was trained on)."""
         check_shield(shield)
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}")
@@ -200,6 +218,7 @@ class ModelPolicy:
         self.shield = shield
         self.sample = sample
         self.temperature = temperature
+        self.neighbours = neighbours
         self._rng = np.random.default_rng(0)
         self._episode: Any = None
         self._distances: Any = None
@@ -213,7 +232,8 @@ class ModelPolicy:
         if self.shield is not None:
             self._distances = mapf.DistanceTable(obstacles_of(instance.grid), instance.goals)
             self._shield = make_shield(instance, seed, self._distances)
-        self._episode = self.policy.episode(instance.grid, instance.goals, distances=self._distances)
+        self._episode = self.policy.episode(instance.grid, instance.goals, distances=self._distances,
+                                            neighbours=self.neighbours)
 
     def probabilities(self, positions: np.ndarray, history: np.ndarray) -> np.ndarray:
         """Every agent's action probabilities float [N, 5] at this step."""
@@ -243,7 +263,8 @@ def build_model_policy(spec: PolicySpec) -> ModelPolicy:
     """The `PolicySpec.model_builder` of `training evaluate`: the spec's checkpoint and options."""
     return ModelPolicy(load_checkpoint(spec.checkpoint, spec.device, spec.compile), comm_rounds=spec.comm_rounds,
                        message_failure=spec.message_failure, neighbor_limit=spec.neighbor_limit,
-                       shield=spec.shield, sample=spec.sample, temperature=spec.temperature)
+                       shield=spec.shield, sample=spec.sample, temperature=spec.temperature,
+                       neighbours=spec.neighbours)
 
 
 MODEL_SUPPORT = ModelSupport(build=build_model_policy, checkpoint_file=checkpoint_file)

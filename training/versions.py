@@ -9,6 +9,7 @@ from typing import Any
 import torch
 
 from mapf.io_util import package_version
+from storage.schema import DEFAULT_NEIGHBOURS, StorageError
 
 CHECKPOINT_KEY = "lcmapf"  # the checkpoint entry that holds `run_metadata(...)`
 
@@ -26,14 +27,33 @@ def tokenizer_version() -> int | None:
     return int(TOKENIZER_VERSION)
 
 
+def dataset_neighbours(manifests: list[Any]) -> str:
+    """The tokenizer's neighbour rule of the datasets a run trains on (storage.Manifest each);
+    folders of different rules are refused (StorageError): one network learns one observation."""
+    rules = {manifest.neighbours for manifest in manifests}
+    if len(rules) > 1:
+        found = ", ".join(f"{manifest.dir} {manifest.neighbours!r}" for manifest in manifests)
+        raise StorageError(f"the data folders were tokenized with different neighbour rules ({found}); "
+                           "train on folders of one rule")
+    return rules.pop() if rules else DEFAULT_NEIGHBOURS
+
+
+def neighbours_of(saved: dict[str, Any] | None) -> str:
+    """The neighbour rule a checkpoint's metadata records; a checkpoint made before the option
+    was trained on 'path' tokens (the only rule then)."""
+    return (saved or {}).get("neighbours") or DEFAULT_NEIGHBOURS
+
+
 def run_metadata(config: dict[str, Any], dataset_id: str | None,
-                 schema_version: int | list[int] | None = None) -> dict[str, Any]:
+                 schema_version: int | list[int] | None = None, neighbours: str = DEFAULT_NEIGHBOURS) -> dict[str, Any]:
     """What a checkpoint records of its run: versions, the dataset (its manifest id and shard
-    schema version, a list when its folders differ; None for weights saved without a dataset)
+    schema version, a list when its folders differ; None for weights saved without a dataset),
+    the tokenizer's neighbour rule the network was trained on (so it plays on that observation)
     and the full config."""
     return {
         "package_version": package_version(),
         "tokenizer_version": tokenizer_version(),
+        "neighbours": neighbours,
         "schema_version": schema_version,
         "dataset_manifest_id": dataset_id,
         "config": config,
