@@ -3,3 +3,8 @@
 suite: [random, mazes, warehouse, movingai, puzzles]
 expert_time_limit: 1.0
 out: outputs/eval/pogema
+# The observation: the tokenizer's neighbour rule the checkpoint was trained on (manhattan, the
+# authors', for a network trained on configs/generate/lcmapf.yaml data), and the moves made in
+# the history (the paper's text; `intended` is the authors' wrapper: the actions chosen).
+neighbours: checkpoint
+history: executed

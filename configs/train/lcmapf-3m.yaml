@@ -26,7 +26,7 @@ optim:
   betas: [0.9, 0.95]
   weight_decay: 0.1
 data:
-  path: data/lcmapf
+  path: data/lcmapf  # its neighbour rule (configs/generate/lcmapf.yaml: manhattan, the authors') goes into the checkpoint
   format: zarr
   batch_size: 32
   num_workers: 6
