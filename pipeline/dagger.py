@@ -46,6 +46,7 @@ from typing import Any, Callable, Iterator, TextIO
 import mapf
 from mapf.config import (ConfigError, Setting, Values, boolean, choice, integer, list_of, number, resolve,
                          text)
+from mapf import faults
 from mapf.io_util import atomic_path, atomic_write_text, package_version, source_commit
 
 REPO = Path(__file__).resolve().parents[1]
@@ -294,6 +295,7 @@ class Loop:
         print(f"[dagger] {name} ...", file=self.log, flush=True)
         started = time.monotonic()
         result = {**run(), "wall_s": round(time.monotonic() - started, 1)}  # of the run that finished it
+        faults.reached(f"dagger:{name}")  # tests: a kill with the stage's work done, not yet recorded
         self.state["stages"][name] = result
         self._save()
         return result
