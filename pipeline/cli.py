@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -162,6 +163,10 @@ def _run(args: argparse.Namespace, relabel: Any) -> int:
         config, given = config_from_args(args)
         if relabel is not None and "out" not in given:
             fail("pipeline relabel needs --out DIR (or `out` in --config): the relabelled data is a dataset of its own")
+        if relabel is not None and "neighbours" not in given:  # tokenized as the policy observes (its training data)
+            from training.policy import load_checkpoint
+
+            config = dataclasses.replace(config, neighbours=load_checkpoint(relabel.checkpoint).neighbours)
         from pipeline.validate import prepare  # imports the native parts only when needed
 
         prepared = prepare(config, relabel)

@@ -206,3 +206,24 @@ def test_relabel_workers_compile_the_policy_from_enough_episodes_each():
     assert left(None, 4096, pending=8, shards=8) == 4096 // RELABEL_SAMPLES_PER_EPISODE
     assert should_compile("auto", left(800, None, 40, 40), workers=2)  # the CPU recipe's rounds
     assert not should_compile("auto", left(2 * COMPILE_FROM_EPISODES - 1, None, 4, 4), workers=2)
+
+
+def test_relabelled_data_is_tokenized_with_the_policys_neighbour_rule(local_ray, tmp_path, capsys):
+    """Unless told otherwise (`--set neighbours=...`), a relabel run records and tokenizes with
+    the rule the policy was trained on, so its data joins the policy's own."""
+    import torch
+
+    from training import Policy
+    from training.config import ModelConfig
+    from training.model import LCMAPF
+
+    torch.manual_seed(0)
+    path = tmp_path / "manhattan.ckpt"
+    Policy(LCMAPF(ModelConfig(width=16, heads=1, head_dim=16, encoder_layers=1, latent_tokens=2, latent_width=16,
+                              decoder_layers=1, rounds=1, mlp_ratio=1)), neighbours="manhattan").save(path)
+    run = ["--maps", "random", "--instances", "1", "--shard-instances", "1", "--format", "zarr", *COMMON]
+    for flags, rule in (([], "manhattan"), (["--set", "neighbours=path"], "path")):
+        out = tmp_path / rule
+        assert run_main(["relabel", "--checkpoint", str(path), "--out", str(out), *run, *flags]) == 0
+        manifest = storage.Manifest.load(out)
+        assert manifest.neighbours == rule and {e["attrs"]["neighbours"] for e in manifest.shards} == {rule}
