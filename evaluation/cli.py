@@ -70,7 +70,7 @@ SCHEMA: dict[str, config.Setting] = {
     "suite": config.Setting(SUITE_NAMES, config.list_of(config.text(), unique=True)),
     "agents": config.Setting(None, config.list_of(config.integer(minimum=1), optional=True)),  # None: each suite's
     "max_instances": config.Setting(None, config.integer(minimum=1, optional=True)),
-    "comm_rounds": config.Setting((None,), config.list_of(_count_or_all(0))),
+    "comm_rounds": config.Setting((None,), config.list_of(_count_or_all(1))),  # decoder passes, the paper's R
     "message_failure": config.Setting((0.0,), config.list_of(config.number(0.0, 1.0))),
     "neighbor_limit": config.Setting((None,), config.list_of(_count_or_all(1, NUM_SLOTS))),
     "shield": config.Setting(None, config.choice(SHIELDS, what="shield", optional=True)),

@@ -33,13 +33,11 @@ class DifferentialAttention(nn.Module):
     Self-attention (no `context_width`) projects q1, q2, k1, k2 and v in one matmul; attending
     to a context of another width, the queries and the keys/values take one each. Queries and
     keys get an RMSNorm per map whose weight its heads share (QK-norm); the difference is
-    normalised per head and per token (GroupNorm with one group per head, applied to each token
-    on its own so that masked or unrelated tokens never leak into the statistics), then projected
-    to the output width.
+    normalised per head (`HeadNorm`), then projected to the output width.
     """
 
     def __init__(self, query_width: int, heads: int, head_dim: int, lambda_init: float,
-                 context_width: int | None = None) -> None:
+                 context_width: int | None = None, head_norm: str = "token") -> None:
         super().__init__()
         self.heads, self.head_dim = heads, head_dim
         inner = heads * head_dim
@@ -50,7 +48,7 @@ class DifferentialAttention(nn.Module):
         # 1-D like every norm weight, so the optimizer's parameter groups leave them undecayed.
         self.qk_norm = nn.Parameter(torch.ones(4 * head_dim))  # RMSNorm weights of q1, q2, k1, k2
         self.lambdas = nn.Parameter(torch.full((heads,), float(lambda_init)))
-        self.head_norm = HeadNorm(heads, head_dim)
+        self.head_norm = HeadNorm(heads, head_dim, head_norm)
         self.out = nn.Linear(inner, query_width, bias=False)
 
     def forward(self, x: torch.Tensor, context: torch.Tensor, key_mask: torch.Tensor | None) -> torch.Tensor:
@@ -94,18 +92,35 @@ class DifferentialAttention(nn.Module):
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
-class HeadNorm(nn.Module):
-    """GroupNorm of one token with one group per head, on `[..., heads, head_dim]`: a LayerNorm
-    over each head's channels (one fused kernel, unlike GroupNorm on a token batch), then the
-    per-channel scale and shift of `nn.GroupNorm(heads, heads * head_dim)`."""
+HEAD_NORMS = ("token", "sequence")
 
-    def __init__(self, heads: int, head_dim: int) -> None:
+
+class HeadNorm(nn.Module):
+    """`nn.GroupNorm(heads, heads * head_dim)` with one group per head, on `[B, T, heads, head_dim]`,
+    its statistics taken over
+
+    - `token`: each token's head channels on their own (the Differential Transformer's
+      per-token normalisation: masked or unrelated tokens never enter the statistics); a
+      LayerNorm over the head's channels, one fused kernel;
+    - `sequence`: the head's channels of every token of the sequence, pads and empty slots
+      included: what the LC-MAPF authors' code computes (GroupNorm on `[B, channels, T]`).
+
+    Then the per-channel scale and shift."""
+
+    def __init__(self, heads: int, head_dim: int, mode: str = "token") -> None:
         super().__init__()
+        if mode not in HEAD_NORMS:
+            raise ValueError(f"head norm must be one of {', '.join(HEAD_NORMS)}, got {mode!r}")
+        self.mode = mode
         self.weight = nn.Parameter(torch.ones(heads * head_dim))
         self.bias = nn.Parameter(torch.zeros(heads * head_dim))
 
     def forward(self, y: torch.Tensor) -> torch.Tensor:
         shape = y.shape[-2:]
+        if self.mode == "sequence":
+            channels_first = y.flatten(2).transpose(1, 2)  # [B, heads * head_dim, T]
+            normed = F.group_norm(channels_first, shape[0], self.weight.to(y.dtype), self.bias.to(y.dtype), EPS)
+            return normed.transpose(1, 2).unflatten(-1, shape)
         y = F.layer_norm(y, shape[-1:], eps=EPS)
         return y * self.weight.to(y.dtype).view(shape) + self.bias.to(y.dtype).view(shape)
 
@@ -132,11 +147,11 @@ class Block(nn.Module):
     """
 
     def __init__(self, width: int, heads: int, head_dim: int, mlp_ratio: int, lambda_init: float,
-                 context_width: int | None = None) -> None:
+                 context_width: int | None = None, head_norm: str = "token") -> None:
         super().__init__()
         self.attn_in_norm = RMSNorm(width)
         self.context_norm = None if context_width is None else RMSNorm(context_width)
-        self.attn = DifferentialAttention(width, heads, head_dim, lambda_init, context_width)
+        self.attn = DifferentialAttention(width, heads, head_dim, lambda_init, context_width, head_norm)
         self.attn_out_norm = RMSNorm(width)
         self.mlp_in_norm = RMSNorm(width)
         self.mlp = SwiGLU(width, mlp_ratio)

@@ -15,10 +15,14 @@ from typing import Any
 from mapf.config import (ConfigError, Setting, Values, boolean, check, check_fields, checked, choice, collect,
                          dataclass_schema, integer, items, list_of, number, text)
 from storage.writer import FORMATS
+from training.blocks import HEAD_NORMS
 
 __all__ = ["ConfigError", "ModelConfig", "SCHEMA", "build_config", "load_config"]
 
 POSITIVE = integer(minimum=1)
+EMPTY_SLOTS = ("masked", "learned")  # an empty neighbour slot carries zeros, or the learned m^0
+INITS = ("fan_in", "gpt2")
+DECAYS = ("matrices", "all_2d")
 
 
 @dataclass(frozen=True)
@@ -36,9 +40,17 @@ class ModelConfig:
     latent_tokens: int = checked(32, POSITIVE)
     latent_width: int = checked(96, POSITIVE)  # latents, messages, decoder stream
     decoder_layers: int = checked(3, POSITIVE)
-    rounds: int = checked(4, integer(minimum=0))  # communication rounds (message exchanges) by default
+    # The paper's R: decoder passes; the first hears the learnable m^0, so R - 1 of them hear
+    # computed messages (checkpoints of model version 1 counted exchanges: training.versions).
+    rounds: int = checked(4, POSITIVE)
     mlp_ratio: int = checked(4, POSITIVE)
     lambda_init: float = checked(-4.0, number())  # differential attention: softplus(-4) ~ 0.018 at start
+    # Where the LC-MAPF authors' code differs from the paper's text (docs/training.md, the options
+    # table): the text's choice is the default, theirs the other value.
+    head_norm: str = checked("token", choice(HEAD_NORMS, what="head norm"))  # sequence: theirs
+    empty_slot: str = checked("masked", choice(EMPTY_SLOTS, what="empty slot"))  # learned: theirs
+    init: str = checked("fan_in", choice(INITS, what="init"))  # gpt2: theirs
+    future_heads: int = checked(0, integer(minimum=0))  # action heads for a_{t+1}, ...: len(loss.future_actions) - 1
 
     def __post_init__(self) -> None:
         check_fields(self, "model.")
@@ -115,12 +127,18 @@ SCHEMA: dict[str, Setting] = {
     "init_from": Setting(None, text(optional=True)),
     **dataclass_schema(ModelConfig, "model."),
     "loss.every_round": Setting(False, boolean()),  # also supervise the logits after every round
+    # Cross-entropy weights of the expert's a_t, a_{t+1}, ... (one action head each; the authors'
+    # code: [4, 2, 1]); labels past a plan's end are ignored. Future labels need schema-v2 shards.
+    "loss.future_actions": Setting([1.0], list_of(number(0.0, low_open=True))),
     "optim.lr": Setting(6.0e-4, number(0.0, low_open=True)),
     "optim.min_lr": Setting(6.0e-5, number(0.0, low_open=True)),
     "optim.warmup_steps": Setting(8000, integer(minimum=0)),  # optimizer steps
     "optim.decay_steps": Setting(None, integer(minimum=1, optional=True)),  # of the cosine
     "optim.betas": Setting([0.9, 0.95], _betas),
-    "optim.weight_decay": Setting(0.1, number(0.0)),  # on matrices only
+    "optim.weight_decay": Setting(0.1, number(0.0)),
+    # matrices: weight decay on matrices, embeddings and learned query tables only; all_2d: also
+    # on the differential-attention lambdas and m^0 (the authors' code, where those are 2-D)
+    "optim.decay": Setting("matrices", choice(DECAYS, what="decay")),
     "data.path": Setting("data/default", _dataset_paths),
     "data.format": Setting("zarr", choice(FORMATS, what="format")),
     "data.batch_size": Setting(32, POSITIVE),  # samples (timesteps with all their agents) per micro-batch
@@ -158,6 +176,12 @@ def _check_together(values: Values) -> None:
     if values["optim.min_lr"] > values["optim.lr"]:
         raise values.error("optim.min_lr", f"must not exceed optim.lr ({values['optim.lr']:g}), "
                                            f"got {values['optim.min_lr']:g}")
+    values.replace("loss.future_actions", list(values["loss.future_actions"]))
+    heads = len(values["loss.future_actions"]) - 1
+    if values.given.get("model.future_heads") and values["model.future_heads"] != heads:
+        raise values.error("model.future_heads", f"is {values['model.future_heads']} but loss.future_actions "
+                                                 f"has {heads + 1} weights (it sets the heads: leave it out)")
+    values.replace("model.future_heads", heads, values.origin("loss.future_actions"))
     try:
         ModelConfig.from_dict(values.nested("model."))
     except ConfigError as error:

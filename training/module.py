@@ -28,13 +28,33 @@ def warmup_cosine_lr(step: int, lr: float, min_lr: float, warmup_steps: int, dec
     return min_lr + 0.5 * (1.0 + math.cos(math.pi * progress)) * (lr - min_lr)
 
 
-def parameter_groups(model: torch.nn.Module, weight_decay: float) -> list[dict[str, Any]]:
-    """Weight decay on matrices (linear weights, embeddings, learned query tables) only."""
-    params = [p for p in model.parameters() if p.requires_grad]
+# Parameters that are vectors here but 2-D or more in the authors' code ((1, heads, 1, 1) and an
+# Embedding(1, width)), so that their rule "decay every tensor of 2 or more dimensions" decays them.
+AUTHORS_2D = ("lambdas", "initial_message")
+
+
+def parameter_groups(model: torch.nn.Module, weight_decay: float, decay: str = "matrices") -> list[dict[str, Any]]:
+    """Weight decay on matrices (linear weights, embeddings, learned query tables) only, or with
+    `decay="all_2d"` also on AUTHORS_2D: every parameter but the norms' gains and biases."""
+    def decayed(name: str, parameter: torch.nn.Parameter) -> bool:
+        return parameter.ndim >= 2 or decay == "all_2d" and name.rsplit(".", 1)[-1] in AUTHORS_2D
+
+    params = [(name, p) for name, p in model.named_parameters() if p.requires_grad]
     return [
-        {"params": [p for p in params if p.ndim >= 2], "weight_decay": weight_decay},
-        {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0},
+        {"params": [p for name, p in params if decayed(name, p)], "weight_decay": weight_decay},
+        {"params": [p for name, p in params if not decayed(name, p)], "weight_decay": 0.0},
     ]
+
+
+def future_action_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
+    """Per head the mean cross-entropy over the rows whose label is known (-1: past the plan's
+    end, or a relabelled row), as the authors' ignore_index=-1; 0 for a head with none."""
+    losses = []
+    for head, head_logits in enumerate(logits):
+        targets = labels[:, head]
+        total = F.cross_entropy(head_logits.float(), targets, ignore_index=-1, reduction="sum")
+        losses.append(total / (targets >= 0).sum().clamp(min=1))
+    return torch.stack(losses)
 
 
 class _StepTally:
@@ -99,13 +119,20 @@ class LCMAPFModule(L.LightningModule):
         return self.model(obs, adj, **options)
 
     def _loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The loss, and the logits of a_t after the last round (for the metrics)."""
         actions = batch["action"].long()
-        if self.config["loss"]["every_round"]:
-            per_round = self.model.round_logits(batch["obs"], batch["adj"])
-            losses = [F.cross_entropy(logits.float(), actions) for logits in per_round]
-            return torch.stack(losses).mean(), per_round[-1]
-        logits = self.model(batch["obs"], batch["adj"])
-        return F.cross_entropy(logits.float(), actions), logits
+        loss_config = self.config["loss"]
+        per_round, features = self.model.communicate(self.model.encoder(batch["obs"].long()), batch["adj"])
+        if loss_config["every_round"]:
+            loss = torch.stack([F.cross_entropy(logits.float(), actions) for logits in per_round]).mean()
+        else:
+            loss = F.cross_entropy(per_round[-1].float(), actions)
+        weights = loss_config["future_actions"]
+        if len(weights) > 1:
+            # The authors' multi-action loss: sum_h w_h CE_h / sum_h w_h over a_t, a_{t+1}, ...
+            future = future_action_loss(self.model.future_logits(features), batch["future_action"].long())
+            loss = (weights[0] * loss + (future * future.new_tensor(weights[1:])).sum()) / sum(weights)
+        return loss, per_round[-1]
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         loss, logits = self._loss(batch)
@@ -141,7 +168,7 @@ class LCMAPFModule(L.LightningModule):
     def configure_optimizers(self) -> dict[str, Any]:
         optim = self.config["optim"]
         on_cuda = self.device.type == "cuda"
-        optimizer = torch.optim.AdamW(parameter_groups(self.model, optim["weight_decay"]), lr=optim["lr"],
+        optimizer = torch.optim.AdamW(parameter_groups(self.model, optim["weight_decay"], optim["decay"]), lr=optim["lr"],
                                       betas=tuple(optim["betas"]), fused=on_cuda)
 
         def factor(step: int) -> float:

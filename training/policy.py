@@ -137,7 +137,7 @@ class Policy:
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
             rows = CPU_ENCODER_CHUNK_ROWS if self.device.type == "cpu" else ENCODER_CHUNK_ROWS
             latents = torch.cat([self.model.encoder(chunk.long()) for chunk in obs.split(rows)])
-            return self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[-1]
+            return self.model.communicate(latents, adj, rounds, message_failure, neighbor_limit, generator)[0][-1]
 
 
 def tempered(probabilities: np.ndarray, temperature: float) -> np.ndarray:

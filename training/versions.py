@@ -12,6 +12,12 @@ from mapf.io_util import package_version
 from storage.schema import DEFAULT_NEIGHBOURS, StorageError
 
 CHECKPOINT_KEY = "lcmapf"  # the checkpoint entry that holds `run_metadata(...)`
+# How a checkpoint's `config.model` reads. 1 (before 2026-12-24): `rounds` counted message
+# exchanges, rounds + 1 decoder passes. 2: `rounds` is the paper's R, decoder passes, and the
+# authors' options (head_norm, empty_slot, init, future_heads) exist.
+MODEL_VERSION = 2
+# What a version-1 network computed, in version 2's terms (beside rounds + 1).
+VERSION_1_OPTIONS = {"head_norm": "token", "empty_slot": "masked", "init": "fan_in", "future_heads": 0}
 
 
 class IncompatibleCheckpoint(ValueError):
@@ -54,6 +60,7 @@ def run_metadata(config: dict[str, Any], dataset_id: str | None,
         "package_version": package_version(),
         "tokenizer_version": tokenizer_version(),
         "neighbours": neighbours,
+        "model_version": MODEL_VERSION,
         "schema_version": schema_version,
         "dataset_manifest_id": dataset_id,
         "config": config,
@@ -78,7 +85,21 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise damaged from None
     if not isinstance(checkpoint, dict):
         raise IncompatibleCheckpoint(f"{path}: not a usable training checkpoint (a PyTorch file of another kind)")
+    if isinstance(checkpoint.get(CHECKPOINT_KEY), dict):
+        upgrade_metadata(checkpoint[CHECKPOINT_KEY])
     return checkpoint
+
+
+def upgrade_metadata(saved: dict[str, Any]) -> None:
+    """A checkpoint's metadata in this MODEL_VERSION's terms, in place: a version-1 model config
+    gets rounds + 1 (the same decoder passes) and VERSION_1_OPTIONS, so it builds and plays the
+    network it was trained as."""
+    model = saved.get("config", {}).get("model")
+    if saved.get("model_version", 1) == 1 and isinstance(model, dict):
+        model["rounds"] = model.get("rounds", 4) + 1
+        for key, value in VERSION_1_OPTIONS.items():
+            model.setdefault(key, value)
+    saved["model_version"] = MODEL_VERSION
 
 
 def _lookup(meta: dict[str, Any], dotted: str) -> Any:

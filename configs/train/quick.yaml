@@ -12,7 +12,7 @@ model:
   latent_tokens: 8
   latent_width: 32
   decoder_layers: 1
-  rounds: 2
+  rounds: 3  # decoder passes (the paper's R): two of them hear computed messages
 optim:
   lr: 2.0e-3
   min_lr: 2.0e-4

@@ -38,7 +38,7 @@ def expert_samples(instances: int, agents: int, seed: int) -> list[dict[str, np.
 
 
 def train_tiny_model(samples: list[dict[str, np.ndarray]], steps: int, seed: int) -> tuple[Any, list[float]]:
-    """A small LC-MAPF (2 rounds) fitted for `steps` AdamW steps on batches of 4 `samples`, and
+    """A small LC-MAPF (3 rounds: two hear messages) fitted for `steps` AdamW steps on batches of 4 `samples`, and
     its loss on 8 of them before and after. A few steps suffice for its actions to follow
     the expert's more than chance while its messages still weigh in its decisions."""
     import torch
@@ -49,7 +49,7 @@ def train_tiny_model(samples: list[dict[str, np.ndarray]], steps: int, seed: int
 
     torch.manual_seed(seed)
     config = ModelConfig(width=32, heads=2, head_dim=16, encoder_layers=1, latent_tokens=4, latent_width=32,
-                         decoder_layers=1, rounds=2, mlp_ratio=2)
+                         decoder_layers=1, rounds=3, mlp_ratio=2)
     model = LCMAPF(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
     probe = collate(samples[:: max(1, len(samples) // 8)][:8])

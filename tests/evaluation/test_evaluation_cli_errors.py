@@ -79,7 +79,7 @@ def test_bad_model_values(capsys, benchmark_dir: Path, tmp_path: Path) -> None:
     base = ["--checkpoint", str(ckpt), "--benchmark", str(benchmark_dir), "--suite", "puzzles"]
     _fails(capsys, base + ["--message-failure", "0,1.5"], "--message-failure: must be in [0, 1], got 1.5")
     _fails(capsys, base + ["--neighbor-limit", "14"], "--neighbor-limit: must be at most 13, got 14")
-    _fails(capsys, base + ["--comm-rounds", "-1"], "--comm-rounds: must be at least 0, got -1")
+    _fails(capsys, base + ["--comm-rounds", "0"], "--comm-rounds: must be at least 1, got 0")
     _fails(capsys, base + ["--compile", "sometimes"], "--compile: expected true, false or auto, got 'sometimes'")
     _fails(capsys, base + ["--sample", "--temperature", "0.5,0"], "--temperature: must be")
     _fails(capsys, base + ["--temperature", "0.5"], "--temperature: applies to sampled actions only (add --sample)")

@@ -33,7 +33,7 @@ def test_logits_have_one_row_per_agent_and_one_set_per_round():
     with torch.no_grad():
         per_round = model.round_logits(batch["obs"], batch["adj"], rounds=3)
         final = model(batch["obs"], batch["adj"], rounds=3)
-    assert per_round.shape == (4, 8, 5) and final.shape == (8, 5)
+    assert per_round.shape == (3, 8, 5) and final.shape == (8, 5)
     torch.testing.assert_close(per_round[-1], final)
 
 
@@ -111,9 +111,10 @@ def hops_from(adj: np.ndarray, source: int) -> np.ndarray:
 
 
 @settings(max_examples=12, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), agents=st.integers(2, 9), rounds=st.integers(0, 3))
+@given(seed=st.integers(0, 2**31 - 1), agents=st.integers(2, 9), rounds=st.integers(1, 4))
 def test_information_travels_exactly_as_many_hops_as_rounds(seed: int, agents: int, rounds: int):
-    """Changing agent v's observation changes agent u's logits iff u hears v within `rounds` hops."""
+    """Changing agent v's observation changes agent u's logits iff u hears v within `rounds - 1`
+    hops: R decoder passes, the first hearing only m^0."""
     model, batch = tiny_model(), random_batch(seed, [agents])
     changed = int(np.random.default_rng(seed).integers(agents))
     obs = batch["obs"].clone()
@@ -123,12 +124,13 @@ def test_information_travels_exactly_as_many_hops_as_rounds(seed: int, agents: i
         after = model(obs, batch["adj"], rounds=rounds)
     moved = (after - before).abs().amax(dim=1) > 1e-5
     adj = batch["adj"].numpy()
-    reaches = np.array([hops_from(adj, u)[changed] <= rounds for u in range(agents)])
+    reaches = np.array([hops_from(adj, u)[changed] <= rounds - 1 for u in range(agents)])
     np.testing.assert_array_equal(moved.numpy(), reaches)
 
 
 def test_messages_matter_only_with_rounds():
-    """The issue's form of the property: a neighbour's observation reaches an agent iff rounds >= 1."""
+    """A neighbour's observation reaches an agent iff rounds >= 2 (the paper: R = 1 hears no
+    computed message)."""
     model = tiny_model()
     rng = np.random.default_rng(5)
     obs, adj = random_sample(rng, 2)
@@ -137,7 +139,7 @@ def test_messages_matter_only_with_rounds():
     changed = batch["obs"].clone()
     changed[1, :121] = (changed[1, :121] + 7) % 44
     with torch.no_grad():
-        for rounds, expect_change in ((0, False), (1, True), (4, True)):
+        for rounds, expect_change in ((1, False), (2, True), (5, True)):
             delta = model(changed, batch["adj"], rounds=rounds)[0] - model(batch["obs"], batch["adj"], rounds=rounds)[0]
             assert (delta.abs().max() > 1e-5) == expect_change, rounds
 

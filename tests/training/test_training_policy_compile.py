@@ -25,8 +25,8 @@ def test_compiled_policy_equals_eager_for_any_agent_count():
         tokens, adjacency = observations(agents, seed)
         np.testing.assert_allclose(compiled.probabilities(tokens, adjacency),
                                    eager.probabilities(tokens, adjacency), atol=1e-5)
-        np.testing.assert_allclose(compiled.probabilities(tokens, adjacency, rounds=0),
-                                   eager.probabilities(tokens, adjacency, rounds=0), atol=1e-5)
+        np.testing.assert_allclose(compiled.probabilities(tokens, adjacency, rounds=1),
+                                   eager.probabilities(tokens, adjacency, rounds=1), atol=1e-5)
     assert compiled.compiled
 
 

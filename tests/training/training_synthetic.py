@@ -18,7 +18,7 @@ NUM_SLOTS = 13
 def tiny_model_config(**changes) -> ModelConfig:
     """A network small enough for many CPU forwards per test, same architecture as the paper's."""
     values = dict(width=32, heads=2, head_dim=16, encoder_layers=1, latent_tokens=4, latent_width=16,
-                  decoder_layers=1, rounds=2)
+                  decoder_layers=1, rounds=3)
     values.update(changes)
     return ModelConfig(**values)
 
