@@ -1,20 +1,22 @@
 # The paper-scale dataset of LC-MAPF: ~23.5 M samples (one sample = one timestep of one
-# instance with all its agents; ~750-870 M agent rows), maps mixed 0.6 : 0.2 : 0.2 from mazes,
-# random and house, waits capped at 20 % of the labels.
+# instance with all its agents; 32 agents: ~752 M agent rows), maps mixed 0.6 : 0.2 : 0.2 from
+# mazes, random and house, waits capped at 20 % of the labels. Where the paper is silent, the
+# authors' code (MAPF-GPT-DDG, dataset_generator/): 32 agents, 256-step episodes (a longer
+# plan cut there), the cap pooled over >= 2,000 timesteps: docs/pipeline.md, "The LC-MAPF recipe".
 #
 #   pipeline generate --config configs/generate/lcmapf.yaml --address <head>:6379 --out /nfs/lcmapf
 #
-# The folder must be on a file system every Ray node sees. What it costs (measured, see
-# docs/benchmarks/pipeline.md): ~820 M agent rows; at this expert budget, 3,000 planner
-# iterations, the pipeline keeps ~2,550 agent rows per worker-second under the 20 % wait cap
-# (a quiet Intel Xeon; ~4,100 per CPU-second on an AMD EPYC family 26), so ~90 core-hours
-# (about 1.4 hours on a 64-core cluster). The budget was chosen by training a policy on each
-# budget's labels (docs/benchmarks/pipeline.md, "What the expert's budget buys"): 3,000 and
-# 10,000 iterations train policies that solve alike, 1,000 a worse one; 10,000 costs 2.8x the
-# solving. A dataset started with the earlier default continues with --set max_iterations=10000.
-# On disk: ~5,700 shards of 4,096 samples; the uncompressed webdataset tars ~310 GB (415 B per
-# agent row), the zarr shards of schema 2 (plans, the default) ~2.4 GB (3.2 B per row; schema 1's
-# tokens ~57 GB): docs/BENCHMARKS.md, "Paper scale".
+# The folder must be on a file system every Ray node sees. What it costs: at these settings
+# the pipeline keeps ~2,600 agent rows per CPU-second (8,192 samples on a shared AMD EPYC
+# family 25, 2026-12-24; no plan of 656 needed the cut), so ~80 core-hours for 752 M rows. The
+# expert's 3,000 planner iterations label better than the authors' 10 s lacam0 (SoC / LB 1.256
+# against 1.414 on 24 of these instances: docs/benchmarks/pipeline.md, "Labels against the
+# authors' expert") and train as well as 10,000 ("What the expert's budget buys"; 1,000 trains
+# worse). A dataset started with the earlier recipe (agents 16-64, 128 steps dropped, the cap per
+# instance) continues with --set agents=16,24,32,48,64 --set max_episode_steps=128 --set
+# too_long=drop --set wait_cap_scope=instance (and --set max_iterations=10000 before issue 16).
+# On disk (measured at the earlier agent counts: docs/BENCHMARKS.md, "Paper scale"): ~415 B
+# per agent row in the uncompressed webdataset tars, ~3.2 B in the zarr shards of schema 2.
 
 maps: [mazes, random, house]
 mix: [0.6, 0.2, 0.2]
