@@ -69,7 +69,7 @@ class ModelConfig:
         return asdict(self)
 
 
-PRECISIONS = ("32-true", "32", "bf16-mixed", "bf16-true", "16-mixed")
+PRECISIONS = ("auto", "32-true", "32", "bf16-mixed", "bf16-true", "16-mixed")  # auto: training/precision.py
 ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu")
 
 
@@ -146,7 +146,7 @@ SCHEMA: dict[str, Setting] = {
     "data.shuffle_buffer": Setting(4096, POSITIVE),
     "trainer.max_steps": Setting(800_000, POSITIVE),  # optimizer steps
     "trainer.accumulate_grad_batches": Setting(16, POSITIVE),
-    "trainer.precision": Setting("bf16-mixed", choice(PRECISIONS, what="precision")),
+    "trainer.precision": Setting("auto", choice(PRECISIONS, what="precision")),
     "trainer.accelerator": Setting("auto", choice(ACCELERATORS, what="accelerator")),
     "trainer.devices": Setting(1, _devices),
     "trainer.strategy": Setting("auto", _strategy),

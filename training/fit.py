@@ -20,6 +20,7 @@ from storage.shards import check_present
 from training.callbacks import ClosedLoopSuccess, ConsoleProgress, LastCheckpoint, Throughput
 from training.data import ShardDataModule, dataset_identity
 from training.module import LCMAPFModule
+from training.precision import resolve_precision
 from training.checkpoint_io import AtomicCheckpointIO
 from training.runs import Examined, RunTarget, newest_checkpoint, resolve_run, version_dirs
 from training.versions import (CHECKPOINT_KEY, IncompatibleCheckpoint, check_compatible, dataset_neighbours,
@@ -144,7 +145,7 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
         max_steps=trainer["max_steps"],
         max_epochs=-1,
         accumulate_grad_batches=accumulate,
-        precision=str(trainer["precision"]),
+        precision=resolve_precision(str(trainer["precision"]), trainer["accelerator"]),
         accelerator=trainer["accelerator"],
         devices=trainer["devices"],
         strategy=trainer["strategy"],

@@ -34,7 +34,7 @@ data:
 trainer:
   max_steps: 800000
   accumulate_grad_batches: 16
-  precision: bf16-mixed
+  precision: auto  # bf16-mixed on a GPU with bf16 (and on CPUs with AMX or AVX512-BF16), else 32-true
   accelerator: auto
   devices: 1
   strategy: auto
