@@ -36,11 +36,12 @@ import torch
 
 import mapf
 from evaluation.cli import EvaluationInputError, _read_episodes, checkpoint_problem
-from evaluation.episode import run_episode
+from evaluation.episode import HISTORIES, run_episode
 from evaluation.runner import episode_seed
 from mapf import config
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text
+from tokenizer.vocab import NEIGHBOUR_RULES
 from training.policy import checkpoint_file, ModelPolicy, Policy
 
 SUITE = "large-scale"
@@ -48,7 +49,8 @@ EPISODES_FILE = "episodes.jsonl"
 EXIT_INTERRUPTED = 130
 # The fields that name an episode: a row whose fields differ (another checkpoint, step cap or
 # sampling) is another episode, kept in the file and not reused.
-KEY_FIELDS = ("size", "density", "agents", "map", "seed", "max_steps", "sampling", "checkpoint_sha256")
+KEY_FIELDS = ("size", "density", "agents", "map", "seed", "max_steps", "sampling", "neighbours", "history",
+              "checkpoint_sha256")
 
 # Defaults: the embedded CPU run (docs/RESULTS.md section 7). configs/eval/large-scale-paper.yaml
 # holds the paper's sizes.
@@ -61,6 +63,10 @@ SCHEMA: dict[str, config.Setting] = {
     "max_steps": config.Setting(32, config.integer(minimum=1)),
     "seed": config.Setting(0, config.integer(minimum=0)),
     "sample": config.Setting(True, config.boolean()),
+    # As in `training evaluate`: the tokenizer's neighbour rule (the checkpoint's own by default)
+    # and what the move history holds.
+    "neighbours": config.Setting("checkpoint", config.choice(("checkpoint", *NEIGHBOUR_RULES), what="neighbour rule")),
+    "history": config.Setting("executed", config.choice(HISTORIES, what="history")),
     "device": config.Setting("cpu", config.text()),
     "bf16": config.Setting(False, config.boolean()),
     "compile": config.Setting(False, config.boolean()),
@@ -90,6 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sampling.add_argument("--sample", dest="sample", action="store_const", const=True,
                           help="sample each action from the policy (default)")
     sampling.add_argument("--argmax", dest="sample", action="store_const", const=False, help="most likely action")
+    parser.add_argument("--neighbours", help="the tokenizer's neighbour rule: checkpoint (default: the one it was "
+                                             "trained on), path (MAPF-GPT's) or manhattan (the LC-MAPF authors')")
+    parser.add_argument("--history", help="what each agent's last five moves hold: executed (default: the moves "
+                                          "made) or intended (the actions chosen, the authors' wrapper)")
     parser.add_argument("--device", help="torch device of the network (default cpu; cuda for the paper's sizes)")
     parser.add_argument("--bf16", help="true: the network in bfloat16 autocast (default false)")
     parser.add_argument("--compile", help="true: torch.compile the network (default false: on the 2-core CPU "
@@ -120,8 +130,9 @@ class Settings:
     out: Path
 
     def key(self, cell: Cell) -> tuple:
-        return (self.values["size"], cell.density, cell.agents, cell.map, cell.seed, self.values["max_steps"],
-                self.sampling, self.checkpoint_sha256)
+        v = self.values
+        return (v["size"], cell.density, cell.agents, cell.map, cell.seed, v["max_steps"], self.sampling,
+                v["neighbours"], v["history"], self.checkpoint_sha256)
 
     @property
     def sampling(self) -> str:
@@ -257,11 +268,12 @@ def play_cell(settings: Settings, cell: Cell) -> dict[str, Any]:
     on_cuda = policy.device.type == "cuda"
     if on_cuda:
         torch.cuda.reset_peak_memory_stats(policy.device)
-    player = Watched(ModelPolicy(policy, sample=values["sample"]), policy, cell, values["progress_every"],
-                     values["max_steps"])
+    rule = None if values["neighbours"] == "checkpoint" else values["neighbours"]
+    player = Watched(ModelPolicy(policy, sample=values["sample"], neighbours=rule), policy, cell,
+                     values["progress_every"], values["max_steps"])
     model_before = policy.model_seconds
     cpu_before = time.process_time()
-    episode = run_episode(player, cell.instance, cell.seed)
+    episode = run_episode(player, cell.instance, cell.seed, history=values["history"])
     cpu = time.process_time() - cpu_before  # a shared machine's load inflates the wall clock, not this
     metrics = {k: v.item() if isinstance(v, np.generic) else v for k, v in episode.metrics.items()}
     steps = metrics["ep_length"]
@@ -349,6 +361,7 @@ def summarize(rows: Sequence[dict[str, Any]], values: config.Values) -> dict[str
                        "peak_cuda_mib": max(cuda) if cuda else None})
     return {"size": values["size"], "max_steps": values["max_steps"], "maps": values["maps"],
             "sampling": "sample" if values["sample"] else "argmax", "checkpoint": values["checkpoint"],
+            "neighbours": values["neighbours"], "history": values["history"],
             "device": values["device"], "cells": cells, "timing": timing}
 
 
@@ -359,7 +372,8 @@ def format_table(summary: dict[str, Any]) -> str:
     by = {(c["density"], c["agents"]): c for c in summary["cells"]}
     cap, size = summary["max_steps"], summary["size"]
     lines = [f"{size}x{size} random maps, {summary['maps']} map(s) per density, step cap {cap}, "
-             f"{summary['sampling']}, checkpoint {summary['checkpoint']}, {summary['device']}", ""]
+             f"{summary['sampling']}, checkpoint {summary['checkpoint']} (neighbours {summary['neighbours']}, history "
+             f"{summary['history']}), {summary['device']}", ""]
     header = "| obstacles | " + " | ".join(f"{n:,}" for n in agents) + " |"
     rule = "|---|" + "---:|" * len(agents)
     for title, cell_text in (

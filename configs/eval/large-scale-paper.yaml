@@ -10,6 +10,8 @@ agents: [1000, 2000, 3000, 4000, 5000]
 maps: 1
 max_steps: 2048
 sample: true
+neighbours: checkpoint  # the tokenizer's neighbour rule the checkpoint was trained with
+history: executed  # the moves made (the paper's text); intended: the actions chosen (the authors' wrapper)
 device: cuda
 progress_every: 128
 out: outputs/large-scale-paper

@@ -10,6 +10,8 @@ agents: [1000]
 maps: 1
 max_steps: 32
 sample: true
+neighbours: checkpoint  # the tokenizer's neighbour rule the checkpoint was trained with
+history: executed  # the moves made (the paper's text); intended: the actions chosen (the authors' wrapper)
 device: cpu
 threads: 1
 progress_every: 8

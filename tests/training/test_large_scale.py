@@ -38,6 +38,7 @@ def test_small_run_writes_the_table_in_the_papers_shape(tmp_path, capsys):
         assert row["model_s_per_step"] > 0 and row["rest_s_per_step"] > 0
         assert row["model_s_per_step"] + row["rest_s_per_step"] == pytest.approx(row["step_s"])
         assert row["peak_rss_mib"] > 0 and row["peak_cuda_mib"] is None
+        assert (row["neighbours"], row["history"]) == ("checkpoint", "executed")
     assert "density 30% agents 12 map 0: step 4/6" in captured.err  # the step-level progress line
     table = (tmp_path / "a" / "table.md").read_text()
     assert table in captured.out
@@ -101,6 +102,7 @@ def test_an_interrupted_run_resumes_per_episode(tmp_path, capsys, monkeypatch):
     (["--max-steps", "0"], "--max-steps: must be at least 1"),
     (["--checkpoint", "missing.ckpt"], "missing.ckpt: checkpoint not found"),
     (["--device", "gpu0"], "--device"),
+    (["--neighbours", "euclid"], "--neighbours: unknown neighbour rule 'euclid'"),
     (["--set", "max_step=4"], "unknown setting 'max_step' (did you mean 'max_steps'?)"),
 ])
 def test_bad_input_is_one_line_and_exit_2_before_any_work(tmp_path, capsys, flags, message):
