@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 import mapf
+# evaluation's own reader of an episodes log (whole lines only: a torn last line is no row)
 from evaluation.cli import EvaluationInputError, _read_episodes, checkpoint_problem
 from evaluation.episode import HISTORIES, run_episode
 from evaluation.runner import episode_seed
@@ -125,7 +126,7 @@ class Settings:
     values: config.Values
     checkpoint: Path
     checkpoint_sha256: str
-    policy: Any  # TimedPolicy
+    policy: "TimedPolicy"
     cells: list[Cell]
     out: Path
 
@@ -145,7 +146,7 @@ def _seed(*words: int) -> int:
 
 def make_cells(values: config.Values) -> list[Cell]:
     """Every episode, density by density; one map per (density, index), shared by the agent
-    counts. Raises EvaluationInputError when the agents do not fit on a map."""
+    counts. Raises ConfigError or EvaluationInputError when the agents do not fit on a map."""
     size, cells = values["size"], []
     for density in values["densities"]:
         free = size * size - int(size * size * density)
@@ -226,7 +227,7 @@ class Watched:
 
     name = "model"
 
-    def __init__(self, player: Any, timed: Any, cell: Cell, every: int, max_steps: int) -> None:
+    def __init__(self, player: ModelPolicy, timed: TimedPolicy, cell: Cell, every: int, max_steps: int) -> None:
         self.player, self.timed, self.cell, self.every, self.max_steps = player, timed, cell, every, max_steps
         self.steps = 0
         self.reset_seconds = 0.0
