@@ -212,3 +212,44 @@ def test_a_ddg_loop_runs_from_the_embedded_defaults_and_resumes_after_a_kill(tmp
     relabel = storage.Manifest.load(relabelled).config["relabel"]
     assert (relabel["mode"], relabel["share"], relabel["window"], relabel["expert_steps"]) == ("ddg", 0.25, 16, 32)
     assert run_main(["verify", str(relabelled)]) == 0
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--set", "relabel.mode=dagger"], "--set relabel.mode: unknown relabel mode 'dagger'"),
+    (["--set", "relabel.share=0.25", "--set", "round.mode=fine_tune"], "--set relabel.share: applies to round.mode aggregate"),
+    (["--set", "relabel.share=1.5"], "--set relabel.share: must be in (0, 1), got 1.5"),
+    (["--set", "relabel.window=0"], "--set relabel.window: must be at least 1, got 0"),
+])
+def test_bad_ddg_settings_are_refused_before_any_work(tmp_path, capsys, flags, message):
+    out = tmp_path / "loop"
+    assert run_main(["dagger", "--out", str(out), *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_the_embedded_loop_keeps_its_identity_with_the_ddg_settings_at_their_defaults(tmp_path):
+    from pipeline import dagger
+
+    plan = dagger.load_plan(None, [], {"out": str(tmp_path / "a"), "workers": 1, "threads": None})
+    ddg = dagger.load_plan(None, ["relabel.mode=ddg"], {"out": str(tmp_path / "b"), "workers": 1, "threads": None})
+    content = {k: list(v) if isinstance(v, tuple) else v for k, v in plan.values.items()
+               if k not in dagger.RUN_SETTINGS and not k.startswith(tuple(f"relabel.{key}" for key in dagger.DDG_KEYS))}
+    import hashlib
+    import json
+
+    before = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    assert plan.identity() == before != ddg.identity()
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--mode", "dagger"], "--mode must be one of periodic, ddg, got 'dagger'"),
+    (["--mode", "ddg", "--expert-steps", "0"], "--expert-steps must be at least 1, got 0"),
+    (["--share", "0"], "--share must be between 0 and 1 (exclusive), got 0.0"),
+])
+def test_bad_ddg_flags_of_pipeline_relabel_exit_2_with_one_line(tmp_path, capsys, flags, message):
+    out = tmp_path / "relabelled"
+    assert run_main(["relabel", "--checkpoint", str(tmp_path / "absent.ckpt"), "--out", str(out), *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
