@@ -13,8 +13,11 @@ expert: lacam*                # lacam* (anytime), lacam (first solution) or pibt
 max_iterations: 10000         # expert budget per instance in planner iterations: deterministic (same
                               # seed -> identical shards on any machine); ~lacam3 at 1 s quality
 time_limit: null              # or a wall-clock budget in seconds (then set max_iterations: null)
-max_episode_steps: 128        # plans longer than this are dropped
+max_episode_steps: 128        # the episode length: a longer plan is dropped or cut (too_long)
+too_long: drop                # drop, or cut: keep its first max_episode_steps steps
 max_wait_fraction: null       # e.g. 0.2: drop the most wait-heavy timesteps until waits <= 20%
+wait_cap_scope: instance      # the cap per instance, or pooled over several instances' timesteps
+wait_cap_pool: 2000           # pooled: timesteps a pool gathers before the cap applies
 format: [zarr, webdataset]
 schema: 2                     # storage schema: 2 (plans, ~3 B per agent row) or 1 (tokens, ~76 B)
 neighbours: path              # the tokenizer's neighbour rule: path (MAPF-GPT's) or manhattan (the LC-MAPF authors')
