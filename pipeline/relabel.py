@@ -264,7 +264,8 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
                                            seeds.seed), dtype=np.int64)
     moves = replay.moves()
     instance = drawn.instance
-    obs, adj = tokenize(Plan(instance.grid.obstacles, instance.starts, instance.goals, moves), steps)
+    # repeats are judged on the tokens the dataset stores: those of its neighbour rule
+    obs, adj = tokenize(Plan(instance.grid.obstacles, instance.starts, instance.goals, moves), steps, config.neighbours)
     distinct = distinct_samples(obs, adj)
     stats.duplicates += len(steps) - len(distinct)
     stats.policy_seconds += time.perf_counter() - t1 - (stats.expert_seconds - expert_before)
