@@ -106,6 +106,13 @@ class Manifest:
         return self.data["val_fraction"]
 
     @property
+    def labels_are_moves(self) -> bool:
+        """Whether every label is the executed move of its plan (expert data), so that a plan's
+        later moves are the expert's next actions; not in a relabelled dataset (its config has a
+        `relabel` section), whose labels are the expert's actions at states a policy played."""
+        return "relabel" not in self.config
+
+    @property
     def shards(self) -> list[dict]:
         return self.data["shards"]
 

@@ -207,6 +207,22 @@ class PlanTable:
             raise StorageError(f"{self.where}: {error}") from None
 
 
+    def future_moves(self, sample_instance: np.ndarray, sample_t: np.ndarray, steps: int) -> np.ndarray:
+        """int8 [R, steps]: every row's moves at t + 1, ..., t + steps (rows back to back in sample
+        order, as `tokens`), -1 past the end of its instance's plan."""
+        a = self.arrays
+        instances = np.asarray(sample_instance, dtype=np.int64)
+        agents = np.diff(a["agent_ptr"])[instances]
+        row_instance = np.repeat(instances, agents)
+        row_t = np.repeat(np.asarray(sample_t, dtype=np.int64), agents)
+        row_agent = np.arange(int(agents.sum())) - np.repeat(np.cumsum(agents) - agents, agents)
+        t = row_t[:, None] + np.arange(1, steps + 1)
+        inside = t < self.steps[row_instance][:, None]
+        index = a["moves_ptr"][row_instance][:, None] + t * np.diff(a["agent_ptr"])[row_instance][:, None] \
+            + row_agent[:, None]
+        return np.where(inside, a["moves"][np.where(inside, index, 0)], -1).astype(np.int8)
+
+
 def tokenize(plan: Plan, steps: np.ndarray, neighbours: str = schema.DEFAULT_NEIGHBOURS
              ) -> tuple[np.ndarray, np.ndarray]:
     """Tokens [S, N, 256] and adjacency [S, N, 13] at `steps` (any order), byte for byte

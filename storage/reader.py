@@ -93,47 +93,56 @@ def open_dataset(path: str | os.PathLike) -> Dataset:
 
 def collate(samples: list[dict]) -> dict[str, torch.Tensor]:
     """B samples -> agent rows of the batch: obs uint8 [R,256], action int64 [R],
-    adj int64 [R,13] re-indexed to batch rows (-1 kept), sample_ptr int64 [B+1]."""
+    adj int64 [R,13] re-indexed to batch rows (-1 kept), sample_ptr int64 [B+1]; and when the
+    samples have them (ShardStream(future_steps=K)), future_action int8 [R,K]."""
     return unpack_batch(*pack_batch(samples))
 
 
-def pack_batch(samples: list[dict]) -> tuple[torch.Tensor, int, int]:
+def pack_batch(samples: list[dict]) -> tuple[torch.Tensor, int, int, int]:
     """The collated batch in ONE byte buffer (int64 parts first, 8-byte aligned): a worker
-    hands one shared-memory tensor to the main process instead of four, half the cost."""
+    hands one shared-memory tensor to the main process instead of four, half the cost.
+    Returns (buffer, rows, samples, future steps)."""
     batch = len(samples)
+    future = samples[0]["future_action"].shape[1] if "future_action" in samples[0] else 0
     counts = np.fromiter((len(s["action"]) for s in samples), dtype=np.int64, count=batch)
     rows = int(counts.sum())
-    buffer = torch.empty(int(_ends(rows, batch)[-1]), dtype=torch.uint8)
-    parts = _views(buffer.numpy(), rows, batch)
+    buffer = torch.empty(int(_ends(rows, batch, future)[-1]), dtype=torch.uint8)
+    parts = _views(buffer.numpy(), rows, batch, future)
     np.cumsum(counts, out=parts["sample_ptr"][1:])
     parts["sample_ptr"][0] = 0
     np.concatenate([s["action"] for s in samples], out=parts["action"], casting="unsafe")
     np.concatenate([s["obs"] for s in samples], out=parts["obs"])
+    if future:
+        np.concatenate([s["future_action"] for s in samples], out=parts["future_action"])
     adj = parts["adj"]
     np.concatenate([s["adj"] for s in samples], out=adj, casting="unsafe")
     offsets = np.repeat(parts["sample_ptr"][:-1], counts)[:, None]
     np.add(adj, offsets, out=adj, where=adj >= 0)
-    return buffer, rows, batch
+    return buffer, rows, batch, future
 
 
-def unpack_batch(buffer: torch.Tensor, rows: int, batch: int) -> dict[str, torch.Tensor]:
+def unpack_batch(buffer: torch.Tensor, rows: int, batch: int, future: int = 0) -> dict[str, torch.Tensor]:
     """Views of a pack_batch buffer as the collate dict (no copy)."""
     return {name: torch.from_numpy(view)
-            for name, view in _views(buffer.numpy(), rows, batch).items()}
+            for name, view in _views(buffer.numpy(), rows, batch, future).items()}
 
 
-def _ends(rows: int, batch: int) -> np.ndarray:
-    """Byte offsets of action, adj, sample_ptr and obs in a packed batch; the last is its size."""
+def _ends(rows: int, batch: int, future: int) -> np.ndarray:
+    """Byte offsets of action, adj, sample_ptr, obs and future_action in a packed batch; the
+    last is its size."""
     return np.cumsum([0, 8 * rows, 8 * rows * schema.NUM_SLOTS, 8 * (batch + 1),
-                      rows * schema.NUM_TOKENS])
+                      rows * schema.NUM_TOKENS, rows * future])
 
 
-def _views(buffer: np.ndarray, rows: int, batch: int) -> dict[str, np.ndarray]:
-    ends = _ends(rows, batch)
-    return {"obs": buffer[ends[3]:ends[4]].reshape(rows, schema.NUM_TOKENS),
-            "action": buffer[ends[0]:ends[1]].view(np.int64),
-            "adj": buffer[ends[1]:ends[2]].view(np.int64).reshape(rows, schema.NUM_SLOTS),
-            "sample_ptr": buffer[ends[2]:ends[3]].view(np.int64)}
+def _views(buffer: np.ndarray, rows: int, batch: int, future: int) -> dict[str, np.ndarray]:
+    ends = _ends(rows, batch, future)
+    views = {"obs": buffer[ends[3]:ends[4]].reshape(rows, schema.NUM_TOKENS),
+             "action": buffer[ends[0]:ends[1]].view(np.int64),
+             "adj": buffer[ends[1]:ends[2]].view(np.int64).reshape(rows, schema.NUM_SLOTS),
+             "sample_ptr": buffer[ends[2]:ends[3]].view(np.int64)}
+    if future:
+        views["future_action"] = buffer[ends[4]:ends[5]].view(np.int8).reshape(rows, future)
+    return views
 
 
 def _pack_with_cursor(samples: list[dict]) -> tuple[tuple[torch.Tensor, int, int], tuple]:
@@ -144,6 +153,16 @@ def _world() -> tuple[int, int]:
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
     return 0, 1
+
+
+def check_future_labels(roots: list[Path], manifests: list[Manifest], format: str) -> None:
+    """StorageError unless every folder can give future action labels: they come from the
+    stored plans, so schema-v2 zarr shards."""
+    for root, manifest in zip(roots, manifests):
+        if manifest.schema_version != schema.PLANS_VERSION or format != "zarr":
+            raise StorageError(f"{root}: future action labels come from the stored plans, which schema-v"
+                               f"{schema.PLANS_VERSION} zarr shards have; this is v{manifest.schema_version} {format} "
+                               f"(regenerate with `pipeline generate --set schema={schema.PLANS_VERSION}`)")
 
 
 class ShardStream(IterableDataset):
@@ -158,13 +177,17 @@ class ShardStream(IterableDataset):
     rank / world_size: default to torch.distributed's when initialised, else 0 / 1.
     skip_broken: a shard that fails to open or decode is skipped with a warning (counted in
     .broken) instead of raising ShardError.
+    future_steps: K > 0 adds "future_action" int8 [rows, K], the expert's actions a_{t+1..t+K}
+        (the authors' multi-action loss): the plan's moves in a folder whose labels are its moves
+        (Manifest.labels_are_moves), -1 past the plan's end and in relabelled folders. Needs
+        schema-v2 zarr shards (v1 stores no plans).
     """
 
     def __init__(self, path: str | os.PathLike | list[str | os.PathLike], split: str = "train", format: str = "zarr",
                  shuffle_buffer: int = 4096, seed: int = 0, *, shuffle: bool = True,
                  epochs: int | None = 1, block_samples: int | None = None,
                  rank: int | None = None, world_size: int | None = None,
-                 skip_broken: bool = False):
+                 skip_broken: bool = False, future_steps: int = 0):
         super().__init__()
         self.roots = [Path(p) for p in (path if isinstance(path, (list, tuple)) else [path])]
         if not self.roots:
@@ -188,6 +211,10 @@ class ShardStream(IterableDataset):
         if epochs is not None and epochs < 1:
             raise StorageError(f"epochs must be positive or None, got {epochs}")
         manifests = load_all(self.roots)
+        self.future_steps = int(future_steps)
+        if self.future_steps:
+            check_future_labels(self.roots, manifests, format)
+        self._labels_are_moves: list[bool] = []  # of each shard's folder
         self.broken: list[tuple[str, str]] = []
         self.shards: list[dict] = []
         self._shard_roots: list[Path] = []  # the dataset folder of each shard
@@ -203,6 +230,7 @@ class ShardStream(IterableDataset):
                 if entry["samples"]:
                     self.shards.append(entry)
                     self._shard_roots.append(root)
+                    self._labels_are_moves.append(manifest.labels_are_moves)
         if not self.shards:
             raise StorageError(f"{self.name}: no readable samples in split {split!r} "
                                f"(format {format}, {len(self.broken)} broken shards)")
@@ -301,8 +329,11 @@ class ShardStream(IterableDataset):
                     done = offset + j + 1
                     self._cursors[worker] = (epoch, done)
                     block, rows = blocks[owner[j]], slice(starts[j], ends[j])
-                    yield {"obs": block.obs[rows], "action": block.action[rows],
-                           "adj": block.adj[rows], "cursor": (worker, epoch, done)}
+                    sample = {"obs": block.obs[rows], "action": block.action[rows],
+                              "adj": block.adj[rows], "cursor": (worker, epoch, done)}
+                    if block.future is not None:
+                        sample["future_action"] = block.future[rows]
+                    yield sample
                 offset += size  # a broken block's samples count as passed
                 done = offset
             epoch, done = epoch + 1, 0
@@ -316,7 +347,11 @@ class ShardStream(IterableDataset):
             try:
                 if shard not in readers:
                     readers[shard] = open_shard(self._shard_roots[shard], self.shards[shard], self.format)
-                blocks.append(readers[shard].read(s0, s1))
+                if self.future_steps:  # negative: the same labels, all unknown
+                    future = self.future_steps if self._labels_are_moves[shard] else -self.future_steps
+                    blocks.append(readers[shard].read(s0, s1, future))
+                else:
+                    blocks.append(readers[shard].read(s0, s1))
             except ShardError as error:
                 self._broken(self.shards[shard]["name"], error)
         return blocks

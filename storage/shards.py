@@ -43,6 +43,7 @@ class Block:
     action: np.ndarray  # uint8 [R]
     adj: np.ndarray  # int16 [R, 13]
     sample_ptr: np.ndarray  # int64 [S+1], from 0
+    future: np.ndarray | None = None  # int8 [R, K]: a_{t+1..t+K} (-1 unknown), when asked for
 
     @property
     def num_samples(self) -> int:
@@ -170,15 +171,25 @@ class ZarrShard:
                 raise ShardError(f"{self.where}: cannot decode {name} ({array})") from None
         return read
 
-    def read(self, s0: int, s1: int) -> Block:
+    def read(self, s0: int, s1: int, future_steps: int = 0) -> Block:
+        """Samples s0..s1. future_steps K (v2 only): also the moves a_{t+1..t+K} of every row
+        (-1 past the plan's end); -K: the same shape, every label unknown (-1)."""
         r0, r1 = int(self.sample_ptr[s0]), int(self.sample_ptr[s1])
         ptr = self.sample_ptr[s0:s1 + 1] - r0
         if self.plans is not None:
+            instances, steps = self.sample_instance[s0:s1], self.sample_t[s0:s1]
             try:
-                obs, adj = self._plans.tokens(self.sample_instance[s0:s1], self.sample_t[s0:s1])
+                obs, adj = self._plans.tokens(instances, steps)
             except StorageError as error:
                 raise ShardError(str(error)) from None
-            return Block(obs, self.action[r0:r1], adj, ptr)
+            future = None
+            if future_steps > 0:
+                future = self._plans.future_moves(instances, steps, future_steps)
+            elif future_steps < 0:
+                future = np.full((r1 - r0, -future_steps), -1, dtype=np.int8)
+            return Block(obs, self.action[r0:r1], adj, ptr, future)
+        if future_steps:
+            raise ShardError(f"{self.where}: future action labels need a schema-v2 shard")
         try:
             obs, action, adj = (self.arrays[name][r0:r1] for name in schema.ROW_ARRAYS)
         except Exception as error:

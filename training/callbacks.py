@@ -172,8 +172,10 @@ class ConsoleProgress(_OnOptimizerStep):
             return
         self._started, self._first_step = time.monotonic(), trainer.global_step
         parameters = sum(p.numel() for p in pl_module.parameters())
-        print(f"training {parameters:,} parameters on {self.train_rows:,} agent rows, steps "
-              f"{trainer.global_step:,} -> {trainer.max_steps:,}", file=sys.stderr)
+        passes = pl_module.model.config.rounds  # the paper's R
+        print(f"training {parameters:,} parameters ({passes} decoder pass{'es' if passes > 1 else ''}: R = {passes}) "
+              f"on {self.train_rows:,} agent rows, steps {trainer.global_step:,} -> {trainer.max_steps:,}",
+              file=sys.stderr)
         self._bar = tqdm(total=trainer.max_steps, initial=trainer.global_step, desc="steps", unit="step",
                          dynamic_ncols=True, file=sys.stderr)
 

@@ -84,17 +84,20 @@ def dataset_identity(path: str | Path | list[str]) -> tuple[str, int | list[int]
 class ShardDataModule(L.LightningDataModule):
     """Batches of `data.batch_size` samples from the dataset folder(s) `data.path`."""
 
-    def __init__(self, data: dict[str, Any], seed: int) -> None:
+    def __init__(self, data: dict[str, Any], seed: int, future_steps: int = 0) -> None:
+        """future_steps: the expert's next actions to label every row with (`loss.future_actions`)."""
         super().__init__()
         self.data = data
         self.seed = seed
+        self.future_steps = future_steps
         self.train_stream: ShardStream | MixedStream | None = None
         self.val_stream: ShardStream | None = None
         self._train_loader: TrainLoader | None = None
 
     def _stream(self, split: str, epochs: int | None, paths: Any = None, seed_offset: int = 0) -> ShardStream:
         return ShardStream(self.data["path"] if paths is None else paths, split=split, format=self.data["format"],
-                           shuffle_buffer=self.data["shuffle_buffer"], seed=self.seed + seed_offset, epochs=epochs)
+                           shuffle_buffer=self.data["shuffle_buffer"], seed=self.seed + seed_offset, epochs=epochs,
+                           future_steps=self.future_steps)
 
     def setup(self, stage: str) -> None:
         if self.train_stream is None:

@@ -15,7 +15,9 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import TensorBoardLogger
 
 from storage import StorageError
+from mapf.config import items
 from storage.manifest import load_all
+from storage.reader import check_future_labels
 from storage.shards import check_present
 from training.callbacks import ClosedLoopSuccess, ConsoleProgress, LastCheckpoint, Throughput
 from training.data import ShardDataModule, dataset_identity
@@ -54,6 +56,8 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
         manifest_id, schema_version = dataset_identity(data_path)
         manifests = load_all(data_path if isinstance(data_path, list) else [data_path])
         check_present(manifests, config["data"]["format"])
+        if len(config["loss"]["future_actions"]) > 1:
+            check_future_labels([Path(p) for p in items(data_path)], manifests, config["data"]["format"])
         neighbours = dataset_neighbours(manifests)  # the network learns, and later plays, this observation
     except (StorageError, OSError) as error:
         raise FitError(f"dataset {' + '.join(data_path) if isinstance(data_path, list) else data_path}: {error}") from None
@@ -185,7 +189,7 @@ def run_fit(plan: FitPlan) -> L.Trainer:
         from training.policy import model_from_checkpoint
 
         module.model.load_state_dict(model_from_checkpoint(config["init_from"]).state_dict())
-    datamodule = ShardDataModule(config["data"], config["seed"])
+    datamodule = ShardDataModule(config["data"], config["seed"], len(config["loss"]["future_actions"]) - 1)
     trainer = build_trainer(plan)
     trainer.fit(module, datamodule=datamodule, ckpt_path=plan.target.resume_from)
     return trainer
