@@ -47,7 +47,7 @@ import mapf
 from mapf.config import (ConfigError, Setting, Values, boolean, choice, integer, list_of, number, resolve,
                          text)
 from mapf import faults
-from mapf.io_util import atomic_path, atomic_write_text, package_version, source_commit
+from mapf.io_util import atomic_write_text, package_version, source_commit
 
 REPO = Path(__file__).resolve().parents[1]
 MODES = ("aggregate", "fine_tune")
@@ -360,8 +360,7 @@ class Loop:
         from training.policy import Policy
 
         out = self.plan.out
-        with atomic_path(out / POLICY) as tmp:
-            Policy.load(result["chosen"]).save(tmp)
+        Policy.load(result["chosen"]).save(out / POLICY)  # an atomic write
         recipe = {"commit": source_commit(REPO), "package_version": package_version(),
                   "identity": self.state["identity"], "settings": self.state["settings"],
                   "held_out": {key: self.plan[f"select.{key}"] for key in

@@ -89,11 +89,13 @@ class Policy:
     def save(self, path: str | Path) -> None:
         """A weights-only checkpoint (no optimizer or data-stream state, a fraction of the size)
         that `Policy.load`, `training evaluate` and `training fit --init-from` read."""
+        from mapf.io_util import atomic_path
         from training.versions import run_metadata
 
         weights = {f"model.{k}": v.cpu() for k, v in self.model.state_dict().items()}
         metadata = run_metadata({"model": self.model.config.to_dict()}, None, neighbours=self.neighbours)
-        torch.save({"state_dict": weights, CHECKPOINT_KEY: metadata}, path)
+        with atomic_path(path) as temporary:  # read back later: never a torn file under its name
+            torch.save({"state_dict": weights, CHECKPOINT_KEY: metadata}, temporary)
 
     def episode(self, grid: Any, goals: np.ndarray, distances: Any = None,
                 neighbours: str | None = None) -> "PolicyEpisode":
