@@ -15,9 +15,15 @@ model:
   latent_tokens: 32
   latent_width: 96
   decoder_layers: 3
-  rounds: 4
+  rounds: 4  # the paper's R: 4 decoder passes, the first hearing only the learnt m0
+  # The paper's text; the authors' code (MAPF-GPT-DDG deca40f) instead: head_norm: sequence,
+  # empty_slot: learned, init: gpt2 (docs/training.md, the options table)
+  head_norm: token
+  empty_slot: masked
+  init: fan_in
 loss:
   every_round: false
+  future_actions: [1]  # the authors' three heads on a_t, a_t+1, a_t+2: [4, 2, 1]
 optim:
   lr: 6.0e-4
   min_lr: 6.0e-5
@@ -25,6 +31,7 @@ optim:
   decay_steps: 800000
   betas: [0.9, 0.95]
   weight_decay: 0.1
+  decay: matrices  # the authors': all_2d (also their 2-D lambdas and m0)
 data:
   path: data/lcmapf  # its neighbour rule (configs/generate/lcmapf.yaml: manhattan, the authors') goes into the checkpoint
   format: zarr

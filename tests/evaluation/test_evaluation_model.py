@@ -73,7 +73,7 @@ def undisturbed(trained, crowded):
     return _trajectories(trained, crowded)
 
 
-@pytest.mark.parametrize("options", [{"message_failure": 1.0}, {"neighbor_limit": 1}, {"comm_rounds": 0}])
+@pytest.mark.parametrize("options", [{"message_failure": 1.0}, {"neighbor_limit": 1}, {"comm_rounds": 1}])
 def test_disturbing_communication_changes_the_results(trained, crowded, undisturbed, options) -> None:
     step0 = [_probabilities(trained, x, x.starts) for x in crowded]
     disturbed0 = [_probabilities(trained, x, x.starts, **options) for x in crowded]
