@@ -5,16 +5,19 @@ eager / torch.compile.
 
     python bench/train.py [--device cpu|cuda] [--config configs/train/lcmapf-3m.yaml]
                           [--samples N] [--agents 32] [--steps 2] [--accumulate 4]
+                          [--precisions 32-true,bf16-mixed] [--peak-size N] [--compile-backend inductor]
     python bench/train.py --curve runs/quick/version_0    # validation accuracy vs wall time
 
 The data path is the collate of real tokenizer samples (random 20x20-ish maps, `--agents`
 agents each: `storage.collate`, what the loader's workers run) and the transfer to the device
 (pinned, non-blocking on a GPU, as the DataModule does); reading shards is not included. Model
 FLOPs per agent row come from the config (`LCMAPF.flops_per_row`); MFU divides the achieved
-model FLOP/s by the peak of a large matmul (4096^2 on CPU, 8192^2 on a GPU) of the variant's
-dtype, measured in this run with the same threads. Each variant runs in its own process
-(clean peak memory) with an empty compile cache, so its warm-up shows a run's first compile.
-Prints a table and writes bench/results/train.json (machine, date, commit).
+model FLOP/s by the peak of a large matmul (4096^2 on CPU, 8192^2 on a GPU: `--peak-size`) of the
+variant's dtype, measured in this run with the same threads. `--precisions` picks the dtypes: a
+dry run on a CPU without native bf16 leaves bf16 out (its 4096^2 matmul alone takes minutes
+there). Each variant runs in its own process (clean peak memory) with an empty compile cache,
+so its warm-up shows a run's first compile. Prints a table and writes bench/results/train.json
+(machine, date, commit).
 """
 
 from __future__ import annotations
@@ -58,14 +61,14 @@ def synchronize(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def matmul_peak(device: str) -> dict[str, float]:
-    """FLOP/s of a large square matmul (best of 3) in fp32 (no TF32) and bf16."""
+def matmul_peak(device: str, precisions: list[str], size: int) -> dict[str, float]:
+    """FLOP/s of a large square matmul (best of 3) in fp32 (no TF32) and bf16, for `precisions`."""
     import torch
 
     torch.backends.cuda.matmul.allow_tf32 = False
-    size = 8192 if device == "cuda" else 4096
     peaks = {}
-    for name, dtype in (("32-true", torch.float32), ("bf16-mixed", torch.bfloat16)):
+    dtypes = {"32-true": torch.float32, "bf16-mixed": torch.bfloat16}
+    for name, dtype in ((name, dtypes[name]) for name in precisions):
         a, b = (torch.randn(size, size, dtype=dtype, device=device) for _ in range(2))
         out = torch.empty_like(a)
         torch.mm(a, b, out=out)  # warm-up, and the output's pages are touched
@@ -112,7 +115,7 @@ def measure(args: argparse.Namespace) -> dict:
     torch.manual_seed(0)
     model = LCMAPF(ModelConfig.from_dict(load_config(args.config)["model"])).to(device)
     if args.compile:
-        model.compile(dynamic=True)  # as training.module does with trainer.compile
+        model.compile(dynamic=True, backend=args.compile_backend)  # as training.module does with trainer.compile
     optimizer = torch.optim.AdamW(parameter_groups(model, 0.1), lr=1e-4, betas=(0.9, 0.95),
                                   fused=device.type == "cuda")
     # Two micro-batches' worth of distinct samples, used in turn.
@@ -179,14 +182,15 @@ def measure(args: argparse.Namespace) -> dict:
 def run_variants(args: argparse.Namespace) -> None:
     import torch
 
-    peaks = matmul_peak(args.device)
+    peaks = matmul_peak(args.device, args.precisions, args.peak_size)
     print(f"matmul peak ({torch.get_num_threads()} threads): "
           + ", ".join(f"{name} {value / 1e9:,.0f} GFLOP/s" for name, value in peaks.items()))
-    results = []
-    for precision, compiled in VARIANTS:
+    results, info = [], machine(args.device)
+    for precision, compiled in (v for v in VARIANTS if v[0] in args.precisions):
         command = [sys.executable, __file__, "--one", "--device", args.device, "--config", args.config,
                    "--samples", str(args.samples), "--agents", str(args.agents), "--steps", str(args.steps),
-                   "--warmup", str(args.warmup), "--accumulate", str(args.accumulate), "--precision", precision]
+                   "--warmup", str(args.warmup), "--accumulate", str(args.accumulate), "--precision", precision,
+                   "--compile-backend", args.compile_backend]
         if compiled:
             command.append("--compile")
         with tempfile.TemporaryDirectory() as cache:  # a cold compile, as a run's first
@@ -202,10 +206,11 @@ def run_variants(args: argparse.Namespace) -> None:
             result["mfu"] = result["model_flops_per_s"] / peaks[precision]
             results.append(result)
         print_row(results[-1])
-    info = machine(args.device)
-    out = benchlib.write_results("train", {"device": args.device, "config": args.config,
-                                           "agents_per_sample": args.agents, "matmul_peak_flops_per_s": peaks,
-                                           "results": results}, info=info)
+        # After every variant: a run stopped at its time limit keeps the rows it has.
+        out = benchlib.write_results("train", {"device": args.device, "config": args.config,
+                                               "compile_backend": args.compile_backend,
+                                               "agents_per_sample": args.agents, "matmul_peak_flops_per_s": peaks,
+                                               "results": results}, info=info)
     print(f"\n{machine_text(info)} ({args.device}); wrote {out.relative_to(REPO)}")
 
 
@@ -259,12 +264,30 @@ def main() -> None:
                         "4 on cpu)")
     parser.add_argument("--precision", default="32-true", choices=("32-true", "bf16-mixed"))
     parser.add_argument("--compile", action="store_true")
+    parser.add_argument("--precisions", default="32-true,bf16-mixed",
+                        help="comma list of the precisions to measure, each eager and compiled (default both)")
+    parser.add_argument("--peak-size", type=int, help="side of the peak's square matmul (default 8192 on cuda, "
+                        "4096 on cpu)")
+    parser.add_argument("--compile-backend", default="inductor",
+                        help="torch.compile backend of the compiled variants (aot_eager: the graph capture "
+                             "without inductor's code generation, for a dry run)")
     parser.add_argument("--one", action="store_true", help="measure one variant in this process (internal)")
     parser.add_argument("--curve", metavar="VERSION_DIR", help="print a run's validation curve instead")
     args = parser.parse_args()
     on_cuda = args.device == "cuda"
     args.samples = args.samples or (32 if on_cuda else 2)
     args.accumulate = args.accumulate or (16 if on_cuda else 4)
+    args.peak_size = args.peak_size or (8192 if on_cuda else 4096)
+    args.precisions = args.precisions.split(",")
+    unknown = sorted(set(args.precisions) - {precision for precision, _ in VARIANTS})
+    if unknown or args.peak_size < 1:
+        parser.error(f"--precisions: unknown {', '.join(unknown)} (32-true, bf16-mixed)" if unknown
+                     else "--peak-size must be at least 1")
+    if not args.curve:
+        import torch
+
+        if args.compile_backend not in torch.compiler.list_backends(exclude_tags=()):
+            parser.error(f"--compile-backend: unknown {args.compile_backend!r}")
     if args.curve:
         learning_curve(args.curve)
     elif args.one:
