@@ -24,11 +24,6 @@ def map_type_key(map_type: str) -> int:
     return zlib.crc32(map_type.encode())
 
 
-def shard_sequence(dataset_seed: int, map_type: str, shard_id: int) -> np.random.SeedSequence:
-    """The seed sequence of one shard task."""
-    return np.random.SeedSequence(entropy=dataset_seed, spawn_key=(map_type_key(map_type), shard_id))
-
-
 def instance_seed(dataset_seed: int, map_type: str, shard_id: int, attempt: int) -> int:
     """The 63-bit seed of the `attempt`-th instance a shard task tries."""
     sequence = np.random.SeedSequence(entropy=dataset_seed, spawn_key=(map_type_key(map_type), shard_id, attempt))

@@ -1,4 +1,5 @@
-"""The LC-MAPF model, its Lightning trainer, the policy API and evaluation."""
+"""The LC-MAPF model, its Lightning trainer, the policy API and the `training` commands
+(`fit`, `evaluate`: the `evaluation` package with the trained policy, `scale`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ __all__ = ["Policy"]
 
 
 def __getattr__(name: str) -> Any:
-    # Lazy, so `training --help` and the evaluation subpackage do not pay for importing torch.
+    # Lazy, so `training --help` does not pay for importing torch.
     if name == "Policy":
         from training.policy import Policy
 

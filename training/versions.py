@@ -24,12 +24,10 @@ class IncompatibleCheckpoint(ValueError):
     """A checkpoint made with other formats or another model; the message says what differs."""
 
 
-def tokenizer_version() -> int | None:
-    """The observation format version (None while the tokenizer package is not installed)."""
-    try:
-        from tokenizer.vocab import TOKENIZER_VERSION
-    except ImportError:
-        return None
+def tokenizer_version() -> int:
+    """The observation format version of the installed tokenizer."""
+    from tokenizer.vocab import TOKENIZER_VERSION
+
     return int(TOKENIZER_VERSION)
 
 
