@@ -42,11 +42,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+# benchlib (and through it the project) is imported where it is used: bench/device_check.py
+# checks these arguments with the standard library alone, before the project is built.
 sys.path.insert(0, str(Path(__file__).parent))
-import benchlib  # noqa: E402
 
-REPO = benchlib.ROOT
-RESULTS = benchlib.RESULTS
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "bench" / "results"
 PARTS = ("train", "rollout", "evaluate")
 # Seconds per part: the whole check stays under 8 minutes on one GPU (train: two cold compiles
 # of the paper model). A dry run on a loaded CPU gets more room: its figures do not matter.
@@ -95,6 +96,7 @@ def module_available(name: str) -> bool:
 
 def machine(device: str) -> dict[str, Any]:
     """benchlib's machine (CPU model, family, flags, cores, load) plus Python, torch, CUDA and the GPU."""
+    import benchlib
     import torch
 
     info = benchlib.machine()
@@ -123,7 +125,7 @@ def plan(args: argparse.Namespace, scratch: Path, bf16: bool) -> dict[str, list[
     python = sys.executable
     precisions = "32-true,bf16-mixed" if bf16 else "32-true"
     train = [python, "bench/train.py", "--device", args.device, "--precisions", precisions]
-    rollout = [python, "bench/rollout.py", "--device", args.device, "--model-steps", "5"] + (["--bf16"] if bf16 else [])
+    rollout = [python, "bench/rollout.py", "--device", args.device] + (["--bf16"] if bf16 else [])
     evaluate = [python, "-m", "training.cli", "evaluate", "--device", args.device, "--workers", str(args.workers),
                 "--suite", "random", "--reference", "none", "--no-plots", "--sample", "--out", str(scratch / "eval")]
     if args.quick:
@@ -131,11 +133,12 @@ def plan(args: argparse.Namespace, scratch: Path, bf16: bool) -> dict[str, list[
                   "--warmup", "1", "--accumulate", "2", "--peak-size", "512"]
         if args.device == "cpu":
             train += ["--compile-backend", "aot_eager"]
-        rollout += ["--agents", "8", "--size", "32", "--steps", "2", "--model-steps", "1"]
+        rollout += ["--agents", "8", "--size", "32", "--steps", "2", "--model-steps", "1"]  # paper model, 8 agents
         evaluate += ["--checkpoint", str(paper_checkpoint(scratch / "quick.ckpt", "configs/train/quick.yaml")),
                      "--agents", "8", "--max-instances", "1"]
     else:
         train += ["--config", "configs/train/lcmapf-3m.yaml"]
+        rollout += ["--model-steps", "5"]  # 1,000 and 5,000 agents (the script's default)
         evaluate += ["--checkpoint", str(paper_checkpoint(scratch / "paper.ckpt")), "--agents", "16",
                      "--max-instances", "4"]
     # The large-scale experiment's first row (one 256 x 256 map, 1,000 agents, a step cap; issue
@@ -184,6 +187,8 @@ def episodes_of(folder: Path) -> list[dict]:
 
 def table(report: dict) -> str:
     """Issue 13's table from the report's parts (those that ran)."""
+    import benchlib
+
     lines = []
     train, bf16_note = report.get("train"), report["bf16_note"]
     if train is not None:
@@ -237,6 +242,8 @@ def table(report: dict) -> str:
 
 def write(report: dict, out: Path | None) -> Path:
     """The report as bench/results/gpu_check.json (and in `out`); write_results adds the machine and date."""
+    import benchlib
+
     payload = {key: value for key, value in report.items() if key not in ("machine", "date")}
     path = benchlib.write_results("gpu_check", payload, info=report["machine"])
     if out is not None:
