@@ -83,7 +83,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     import benchlib
-    from training.policy import checkpoint_file
+    from training.support import checkpoint_file
 
     try:
         agent_counts = [int(a) for a in args.agents.split(",") if a]

@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
 import held_out  # noqa: E402
-from training.policy import checkpoint_file  # noqa: E402
+from training.support import checkpoint_file  # noqa: E402
 
 
 def numbers(text: str, kind=float) -> list:

@@ -32,7 +32,6 @@ from expert.solver import MODES as EXPERT_MODES
 from evaluation.baselines import load_published, PublishedResults, REFERENCE_ALGORITHM, soc_ratio
 from evaluation.cluster import ClusterError, check_address
 from evaluation.episode import HISTORIES
-from evaluation.plots import soc_ratio_plot, success_rate_plot
 from evaluation.runner import EpisodeRunner, episode_seed, Job
 from evaluation.shield import SHIELDS
 from evaluation.suites import BenchmarkError, default_benchmark_dir, load_suite, Suite, SUITE_NAMES
@@ -244,7 +243,7 @@ def _policy_variants(s: config.Values, model: ModelSupport | None) -> list[Polic
 
 def resolve_settings(args: argparse.Namespace, model: ModelSupport | None = None) -> Settings:
     """Every check that can fail, before any episode runs; `model` lets checkpoints play (the
-    trainer's `training.policy.MODEL_SUPPORT`: evaluation itself never imports the trainer)."""
+    trainer's `training.support.MODEL_SUPPORT`: evaluation itself never imports the trainer)."""
     s = load_settings(args)
     benchmark = Path(s["benchmark"]) if s["benchmark"] else default_benchmark_dir()
     suites = [load_suite(benchmark, name) for name in s["suite"]]
@@ -506,6 +505,8 @@ def _write_outputs(settings: Settings, played: Sequence[tuple[Job, dict[str, Any
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     written = [out / EPISODES_FILE, out / "summary.json"]
     if settings.plots:
+        from evaluation.plots import soc_ratio_plot, success_rate_plot  # matplotlib: not for --help
+
         plots = out / PLOTS_FOLDER
         for suite in settings.suites:
             written.append(success_rate_plot(summary, settings.published[suite.name], suite.name,

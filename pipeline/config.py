@@ -20,7 +20,7 @@ from typing import Any, Iterable, Mapping
 
 from expert.solver import MODES as EXPERT_MODES
 from storage.schema import KNOWN_SCHEMA_VERSIONS
-from storage.writer import FORMATS
+from storage.schema import FORMATS
 from tokenizer.vocab import DEFAULT_NEIGHBOURS, NEIGHBOUR_RULES
 from mapf.config import (ConfigError, Values, check, checked, choice, collect, dataclass_schema, integer, items,
                          list_of, mapping, number, text)

@@ -227,7 +227,7 @@ def _check_dataset(values: Values, key: str) -> None:
 
 
 def _init_checkpoint_path(values: Values) -> Path:
-    from training.policy import checkpoint_file
+    from training.support import checkpoint_file
 
     path = checkpoint_file(values["init.checkpoint"])
     if not path.is_file():

@@ -39,7 +39,7 @@ from pipeline.shard_task import TRANSIENT_ERRORS, ShardJob, damaged_shards, disc
 from pipeline.stats import ShardStats, stats_by_map_type, summary_table, total
 from pipeline.stats_log import StatsLog
 from pipeline.validate import Prepared
-from storage.verify import plural
+from storage.verification import plural
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # failed: shards failed or fail their checks
 CHECK_BATCH = 16  # at most this many shards checked per Ray task

@@ -13,7 +13,7 @@ from typing import TextIO
 
 from tqdm import tqdm
 
-from storage.verify import plural
+from storage.verification import plural
 
 
 def _duration(seconds: float) -> str:

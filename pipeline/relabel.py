@@ -90,7 +90,7 @@ class RelabelSettings:
         share = ddg.get("share")
         if share is not None and not 0 < share < 1:
             raise ConfigError(f"--share must be between 0 and 1 (exclusive), got {share}")
-        from training.policy import checkpoint_file
+        from training.support import checkpoint_file
 
         path = checkpoint_file(checkpoint).absolute()
         if not path.is_file():

@@ -13,7 +13,7 @@ from pipeline.config import FIELD_NAMES, GenerateConfig
 from pipeline.shard_plan import plan_shards
 from pipeline.stats import ShardStats, stats_by_map_type, summary_table
 from storage.manifest import MANIFEST_NAME
-from storage.verify import plural
+from storage.verification import plural
 
 
 def _check_is_dataset(dataset: str | Path) -> None:

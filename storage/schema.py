@@ -43,6 +43,7 @@ SCHEMA_VERSION = 1  # the writers' default
 PLANS_VERSION = 2
 KNOWN_SCHEMA_VERSIONS = (1, PLANS_VERSION)
 
+FORMATS = ("zarr", "webdataset")  # the shard formats a dataset may hold
 NUM_TOKENS = 256  # tokens per agent row
 NUM_SLOTS = 13  # adjacency slots per agent row (itself first)
 NUM_ACTIONS = 5  # 0 wait, 1 up, 2 down, 3 left, 4 right

@@ -28,7 +28,7 @@ from mapf.io_util import TMP_MARK, package_version
 from storage import schema
 from storage.schema import StorageError
 
-FORMATS = ("zarr", "webdataset")
+from storage.schema import FORMATS  # noqa: E402  (defined beside the schema, read by --help)
 ZARR_DIR, WDS_DIR = "zarr", "wds"
 REQUIRED_ATTRS = {"tokenizer_version": int, "config_hash": str}
 RESERVED_ATTRS = ("schema_version", "shard", "counts", "sha256", "instances", "package_version")

@@ -11,6 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from training.config import HEAD_NORMS
+
 EPS = 1e-5  # of every norm
 # Queries x keys up to which a CPU computes the attention maps as plain tensors: the latent
 # bottleneck and the decoder (32 x 256, 45 x 45 in the paper model), not the encoder (256 x 256).
@@ -90,9 +92,6 @@ class DifferentialAttention(nn.Module):
             parts = [state_dict.pop(f"{prefix}{name}.weight") for name in ("query", "key_value")]
             state_dict[f"{prefix}qkv.weight"] = torch.cat(parts)
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
-
-
-HEAD_NORMS = ("token", "sequence")
 
 
 class HeadNorm(nn.Module):

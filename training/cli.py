@@ -12,10 +12,9 @@ from mapf.cli_util import fail
 EXIT_FAILED = 1  # stopped by the machine (a full disk) after training began, not by bad input
 
 
-def _add_fit(sub: argparse._SubParsersAction) -> None:
-    fit = sub.add_parser("fit", help="train LC-MAPF on a dataset folder",
-                         description="Train LC-MAPF with Lightning; TensorBoard logs and checkpoints go to "
-                                     "RUN_DIR/<name>/version_<k>/.")
+def _fill_fit(fit: argparse.ArgumentParser) -> None:
+    fit.description = ("Train LC-MAPF with Lightning; TensorBoard logs and checkpoints go to "
+                       "RUN_DIR/<name>/version_<k>/.")
     fit.add_argument("--config", required=True, help="YAML training config, e.g. configs/train/quick.yaml")
     fit.add_argument("--data", help="dataset folder, or several comma-separated read as one stream "
                                     "(e.g. expert data and relabelled rounds; overrides data.path)")
@@ -59,41 +58,53 @@ def run_fit(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+def _fill_evaluate(evaluate: argparse.ArgumentParser) -> None:
     from evaluation import cli as evaluation
 
-    evaluate = sub.add_parser("evaluate", help="closed-loop rollouts of a checkpoint on benchmark suites")
     evaluation.add_arguments(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from evaluation import cli as evaluation
-    from training.policy import MODEL_SUPPORT  # torch only when evaluating
+    from training.support import MODEL_SUPPORT  # the network's code (torch) loads when a policy is built
 
     return evaluation.run(args, MODEL_SUPPORT)
 
 
-def _add_scale(sub: argparse._SubParsersAction) -> None:
+def _fill_scale(scale: argparse.ArgumentParser) -> None:
     from training import large_scale
 
-    scale = sub.add_parser("scale", help="the paper's large-scale experiment: 256x256 random maps, 1,000+ agents",
-                           description=large_scale.__doc__.split("\n\n")[0])
+    scale.description = large_scale.__doc__.split("\n\n")[0]
     large_scale.add_arguments(scale)
     scale.set_defaults(run=large_scale.main)
 
 
-def build_parser() -> argparse.ArgumentParser:
+# Each subcommand's one-line help and the function that adds its arguments.
+SUBCOMMANDS = {
+    "fit": ("train LC-MAPF on a dataset folder", _fill_fit),
+    "evaluate": ("closed-loop rollouts of a checkpoint on benchmark suites", _fill_evaluate),
+    "scale": ("the paper's large-scale experiment: 256x256 random maps, 1,000+ agents", _fill_scale),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with the arguments of `command` (None: of every subcommand). Describing
+    evaluate's or scale's arguments imports evaluation and torch, which `training fit --help`
+    or a usage error should not wait for, so `main` builds the named subcommand's alone."""
     parser = argparse.ArgumentParser(prog="training", description="Train and evaluate LC-MAPF policies.")
     sub = parser.add_subparsers(dest="command", required=True)
-    _add_fit(sub)
-    _add_evaluate(sub)
-    _add_scale(sub)
+    for name, (help, fill) in SUBCOMMANDS.items():
+        subparser = sub.add_parser(name, help=help)
+        if command in (None, name):
+            fill(subparser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    command = argv[0] if argv and argv[0] in SUBCOMMANDS else ""  # "": the subcommands' names only
+    args = build_parser(command).parse_args(argv)
     return args.run(args)
 
 

@@ -14,12 +14,12 @@ from typing import Any
 
 from mapf.config import (ConfigError, Setting, Values, boolean, check, check_fields, checked, choice, collect,
                          dataclass_schema, integer, items, list_of, number, text)
-from storage.writer import FORMATS
-from training.blocks import HEAD_NORMS
+from storage.schema import FORMATS
 
 __all__ = ["ConfigError", "ModelConfig", "SCHEMA", "build_config", "load_config"]
 
 POSITIVE = integer(minimum=1)
+HEAD_NORMS = ("token", "sequence")  # training.blocks.HeadNorm
 EMPTY_SLOTS = ("masked", "learned")  # an empty neighbour slot carries zeros, or the learned m^0
 INITS = ("fan_in", "gpt2")
 DECAYS = ("matrices", "all_2d")

@@ -1,7 +1,7 @@
 """`training scale`: LC-MAPF's large-scale experiment (256 x 256 random maps, thousands of agents).
 
     training scale                                   # the embedded default: CPU, a few minutes
-    training scale --config configs/eval/large-scale-paper.yaml --device cuda --checkpoint CKPT
+    training scale --config configs/scale/paper.yaml --device cuda --checkpoint CKPT
 
 A checkpoint (default `pretrained`, the policy the package ships) plays decentralised episodes
 through evaluation's own loop (`evaluation.episode.run_episode`, `training.ModelPolicy`) on
@@ -43,7 +43,8 @@ from mapf import config
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text
 from tokenizer.vocab import NEIGHBOUR_RULES
-from training.policy import checkpoint_file, ModelPolicy, Policy
+from training.policy import ModelPolicy, Policy
+from training.support import checkpoint_file
 
 SUITE = "large-scale"
 EPISODES_FILE = "episodes.jsonl"
@@ -53,7 +54,7 @@ EXIT_INTERRUPTED = 130
 KEY_FIELDS = ("size", "density", "agents", "map", "seed", "max_steps", "sampling", "neighbours", "history",
               "checkpoint_sha256")
 
-# Defaults: the embedded CPU run (docs/RESULTS.md section 7). configs/eval/large-scale-paper.yaml
+# Defaults: the embedded CPU run (docs/RESULTS.md section 7). configs/scale/paper.yaml
 # holds the paper's sizes.
 SCHEMA: dict[str, config.Setting] = {
     "checkpoint": config.Setting("pretrained", config.text()),
@@ -82,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of `training scale`; each is a raw string checked by SCHEMA (the same one line
     as a bad value in a file)."""
     parser.add_argument("--config", help="YAML file with any of these settings (flags override it), e.g. "
-                                         "configs/eval/large-scale-paper.yaml")
+                                         "configs/scale/paper.yaml")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override one setting, e.g. --set progress_every=32 (repeatable)")
     parser.add_argument("--checkpoint", help="a training checkpoint, or `pretrained` (default: the shipped policy)")

@@ -18,26 +18,17 @@ import torch
 
 import mapf
 from evaluation.shield import check_shield, make_shield, obstacles_of
-from evaluation.variants import ModelSupport, PolicySpec
+from evaluation.variants import PolicySpec
 from storage.schema import DEFAULT_NEIGHBOURS
 from training.config import ModelConfig
 from training.model import LCMAPF
+from training.support import checkpoint_file
 from training.versions import CHECKPOINT_KEY, check_compatible, neighbours_of, read_checkpoint, tokenizer_version
 
 ENCODER_CHUNK_ROWS = 4096  # agent rows encoded at once: bounds activation memory on big maps
 # On CPU a chunk this small keeps its activations in cache: the shipped policy encodes 1,000
 # agents in 1.8x less CPU time than in one chunk, the same bits (docs/RESULTS.md section 7).
 CPU_ENCODER_CHUNK_ROWS = 128
-PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
-PRETRAINED = "pretrained"  # the name that stands for the packaged policy (docs/RESULTS.md's recipe)
-
-
-def checkpoint_file(name: str | Path) -> Path:
-    """The checkpoint a user names: a path, or `pretrained` for the policy the package ships
-    (`training/pretrained/`, with its recipe and scores beside it)."""
-    if str(name) == PRETRAINED:
-        return PRETRAINED_DIR / "lcmapf-cpu.ckpt"
-    return Path(name)
 
 
 def network_from_checkpoint(path: str | Path) -> tuple[LCMAPF, dict[str, Any]]:
@@ -268,5 +259,3 @@ def build_model_policy(spec: PolicySpec) -> ModelPolicy:
                        shield=spec.shield, sample=spec.sample, temperature=spec.temperature,
                        neighbours=spec.neighbours)
 
-
-MODEL_SUPPORT = ModelSupport(build=build_model_policy, checkpoint_file=checkpoint_file)

@@ -1,8 +1,8 @@
 # LC-MAPF's large-scale experiment, the embedded CPU default (`training scale` with no flags
 # plays exactly this): the shipped policy on one 256x256 random map per obstacle density, 1,000
 # agents, a step cap of 32 (the whole run: a few minutes on 2 cores; docs/RESULTS.md section 7).
-#   training scale --config configs/eval/large-scale.yaml
-# The paper's sizes: configs/eval/large-scale-paper.yaml (a GPU).
+#   training scale --config configs/scale/default.yaml
+# The paper's sizes: configs/scale/paper.yaml (a GPU).
 checkpoint: pretrained
 size: 256
 densities: [0.0, 0.1, 0.2, 0.3]

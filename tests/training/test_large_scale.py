@@ -1,5 +1,5 @@
 """`training scale`: the large-scale experiment's command on small maps (the paper's sizes run
-unchanged with configs/eval/large-scale-paper.yaml on a GPU)."""
+unchanged with configs/scale/paper.yaml on a GPU)."""
 
 from __future__ import annotations
 
@@ -139,8 +139,8 @@ def test_a_damaged_episodes_file_or_a_file_as_out_is_refused(tmp_path, capsys):
 
 def test_the_configs_resolve_and_the_cpu_one_is_the_embedded_default():
     default = config.resolve(large_scale.SCHEMA)
-    cpu = config.resolve(large_scale.SCHEMA, path=ROOT / "configs/eval/large-scale.yaml")
+    cpu = config.resolve(large_scale.SCHEMA, path=ROOT / "configs/scale/default.yaml")
     assert dict(cpu) == dict(default)
-    paper = config.resolve(large_scale.SCHEMA, path=ROOT / "configs/eval/large-scale-paper.yaml")
+    paper = config.resolve(large_scale.SCHEMA, path=ROOT / "configs/scale/paper.yaml")
     assert (paper["size"], paper["densities"], paper["agents"], paper["max_steps"], paper["device"]) == \
            (256, (0.0, 0.1, 0.2, 0.3), (1000, 2000, 3000, 4000, 5000), 2048, "cuda")

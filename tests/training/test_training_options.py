@@ -15,7 +15,8 @@ from training.blocks import EPS, HeadNorm
 from training.config import ModelConfig, build_config
 from training.model import LCMAPF
 from training.module import AUTHORS_2D, future_action_loss, parameter_groups
-from training.policy import checkpoint_file, model_from_checkpoint
+from training.policy import model_from_checkpoint
+from training.support import checkpoint_file
 from training.versions import CHECKPOINT_KEY, MODEL_VERSION, read_checkpoint, upgrade_metadata
 from training_synthetic import PAD, collate_samples, random_sample, tiny_model_config
 

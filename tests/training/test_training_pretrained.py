@@ -9,7 +9,8 @@ import pytest
 
 from evaluation.baseline_policies import GreedyPolicy
 from evaluation.held_out import held_out_instances, success_rate
-from training.policy import PRETRAINED_DIR, ModelPolicy, Policy, checkpoint_file
+from training.policy import ModelPolicy, Policy
+from training.support import PRETRAINED_DIR, checkpoint_file
 
 RECIPE = PRETRAINED_DIR / "lcmapf-cpu.json"
 
