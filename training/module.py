@@ -46,15 +46,18 @@ def parameter_groups(model: torch.nn.Module, weight_decay: float, decay: str = "
     ]
 
 
-def future_action_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
+def future_action_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per head the mean cross-entropy over the rows whose label is known (-1: past the plan's
-    end, or a relabelled row), as the authors' ignore_index=-1; 0 for a head with none."""
-    losses = []
+    end, or a relabelled row), as the authors' ignore_index=-1 (0 for a head with none), and
+    whether the head had any known label (float 1 / 0)."""
+    losses, known = [], []
     for head, head_logits in enumerate(logits):
         targets = labels[:, head]
+        count = (targets >= 0).sum()
         total = F.cross_entropy(head_logits.float(), targets, ignore_index=-1, reduction="sum")
-        losses.append(total / (targets >= 0).sum().clamp(min=1))
-    return torch.stack(losses)
+        losses.append(total / count.clamp(min=1))
+        known.append((count > 0).float())
+    return torch.stack(losses), torch.stack(known)
 
 
 class _StepTally:
@@ -129,9 +132,12 @@ class LCMAPFModule(L.LightningModule):
             loss = F.cross_entropy(per_round[-1].float(), actions)
         weights = loss_config["future_actions"]
         if len(weights) > 1:
-            # The authors' multi-action loss: sum_h w_h CE_h / sum_h w_h over a_t, a_{t+1}, ...
-            future = future_action_loss(self.model.future_logits(features), batch["future_action"].long())
-            loss = (weights[0] * loss + (future * future.new_tensor(weights[1:])).sum()) / sum(weights)
+            # The authors' multi-action loss, sum_h w_h CE_h / sum_h w_h over a_t, a_{t+1}, ...,
+            # the sums over the heads with labels in this batch (a relabelled batch has none for
+            # the future heads: its a_t loss keeps its scale).
+            future, known = future_action_loss(self.model.future_logits(features), batch["future_action"].long())
+            future_weights = future.new_tensor(weights[1:]) * known
+            loss = (weights[0] * loss + (future * future_weights).sum()) / (weights[0] + future_weights.sum())
         return loss, per_round[-1]
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:

@@ -238,11 +238,38 @@ def test_future_action_loss_ignores_unknown_labels():
     torch.manual_seed(0)
     logits = [torch.randn(6, 5), torch.randn(6, 5)]
     labels = torch.tensor([[1, 2], [0, -1], [4, -1], [-1, -1], [3, 0], [2, -1]])
-    losses = future_action_loss(logits, labels)
+    losses, known = future_action_loss(logits, labels)
     for head in range(2):
-        known = labels[:, head] >= 0
-        torch.testing.assert_close(losses[head], F.cross_entropy(logits[head][known], labels[known, head]))
-    assert future_action_loss([torch.randn(2, 5)], torch.full((2, 1), -1)).item() == 0.0
+        rows = labels[:, head] >= 0
+        torch.testing.assert_close(losses[head], F.cross_entropy(logits[head][rows], labels[rows, head]))
+    assert known.tolist() == [1.0, 1.0]
+    losses, known = future_action_loss([torch.randn(2, 5)], torch.full((2, 1), -1))
+    assert losses.item() == 0.0 and known.item() == 0.0
+
+
+def test_the_multi_action_loss_is_the_authors_weighted_mean():
+    """(4 CE_t + 2 CE_t+1 + 1 CE_t+2) / 7 with every label known; a batch without future labels
+    (relabelled data) keeps its a_t cross-entropy unscaled."""
+    from training.module import LCMAPFModule
+
+    model = {k: v for k, v in tiny_model_config().to_dict().items() if k != "future_heads"}
+    config = build_config({"model": model}, ["loss.future_actions=[4,2,1]"])
+    torch.manual_seed(0)
+    module = LCMAPFModule(config)
+    batch = random_batch(8, [5, 4])
+    rows = batch["obs"].shape[0]
+    batch["action"] = torch.randint(0, 5, (rows,))
+    batch["future_action"] = torch.randint(0, 5, (rows, 2), dtype=torch.int8)
+    with torch.no_grad():
+        loss, logits = module._loss(batch)
+        per_round, features = module.model.communicate(module.model.encoder(batch["obs"].long()), batch["adj"])
+        heads = [per_round[-1], *module.model.future_logits(features)]
+        labels = [batch["action"], *batch["future_action"].long().unbind(1)]
+        expected = sum(w * F.cross_entropy(h, y) for w, h, y in zip((4, 2, 1), heads, labels)) / 7
+        torch.testing.assert_close(loss, expected)
+        batch["future_action"].fill_(-1)
+        unlabelled, _ = module._loss(batch)
+        torch.testing.assert_close(unlabelled, F.cross_entropy(per_round[-1], batch["action"]))
 
 
 def test_future_actions_set_the_heads():
