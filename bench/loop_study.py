@@ -1,23 +1,33 @@
-"""DDG against today's relabelling in the CPU recipe (issue 27): the loop of
-configs/dagger/cpu-recipe.yaml (relabel.mode periodic, fine-tuning on each round's relabelled
-data alone) beside configs/dagger/cpu-recipe-ddg.yaml (the authors' DDG, its data at 25 % of
-every batch beside the expert data), then each loop's pick on the same held-out episodes.
+"""CPU-recipe DAgger loops that differ in one choice, every pick on the same held-out episodes
+(issue 27): `pipeline dagger` once per variant, then each loop's chosen checkpoint plays the
+same held-out episodes.
 
-    python bench/ddg_study.py --workers 2 --threads 2           # hours of CPU: both loops, then the episodes
-    python bench/ddg_study.py --set rounds=2 --workers 2        # shorter: two rounds each
+    python bench/loop_study.py --study ddg --workers 2 --threads 2       # relabel.mode: periodic vs ddg
+    python bench/loop_study.py --study options --set rounds=2 --workers 2 --threads 2   # the authors' options
+    python bench/loop_study.py --study options --variants base,future_actions ...      # some of a study's loops
 
-Each loop is `pipeline dagger` of its config (with the --set overrides) in OUT/<mode> and
-resumes like the command does: re-run the same command after a kill, finished loops and
-stages are read back. Both loops pick their checkpoints on the same generated held-out maps
-(the configs' identical `select` settings); at the end each loop's chosen checkpoint plays the
-same held-out episodes (bench/held_out.py: random and mazes at --agents,
-sampled, decentralised). Prints every round's held-out success of both loops and the episodes'
-success with 95 % intervals; writes bench/results/ddg_study.json (machine, date, commit).
+Studies (each variant: a loop config, and settings appended to its `train.set`, which the fits
+of round 0 and of every round read):
+- `ddg`: configs/dagger/cpu-recipe.yaml (relabel.mode periodic, fine-tuning on each round's
+  relabelled data alone) against configs/dagger/cpu-recipe-ddg.yaml (the authors' DDG, its data
+  at 25 % of every batch beside the expert data);
+- `options`: configs/dagger/cpu-recipe.yaml as it is (`base`), with the authors' three action
+  heads (`future_actions`: loss.future_actions [4, 2, 1]) and with their head norm over the
+  sequence (`head_norm_sequence`). The loops after the first reuse its expert data.
+
+Each loop runs in OUT/<variant> and resumes like the command does: re-run the same command
+after a kill, finished loops and stages are read back. The loops pick their checkpoints on the
+same generated held-out maps (the configs' identical `select` settings); at the end each
+loop's chosen checkpoint plays the same held-out episodes (bench/held_out.py: random and mazes
+at --agents, sampled, decentralised). Prints every round's held-out success of every loop and
+the episodes' success with 95 % intervals; writes bench/results/<study>_study.json (machine,
+date, commit).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -28,60 +38,90 @@ from mapf.config import ConfigError  # noqa: E402
 from pipeline import dagger  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-LOOPS = {"periodic": REPO / "configs" / "dagger" / "cpu-recipe.yaml",
-         "ddg": REPO / "configs" / "dagger" / "cpu-recipe-ddg.yaml"}
+RECIPE = REPO / "configs" / "dagger" / "cpu-recipe.yaml"
+# study -> variant -> (loop config, settings appended to its train.set)
+STUDIES: dict[str, dict[str, tuple[Path, list[str]]]] = {
+    "ddg": {"periodic": (RECIPE, []), "ddg": (REPO / "configs" / "dagger" / "cpu-recipe-ddg.yaml", [])},
+    "options": {"base": (RECIPE, []), "future_actions": (RECIPE, ["loss.future_actions=[4,2,1]"]),
+                "head_norm_sequence": (RECIPE, ["model.head_norm=sequence"])},
+}
+
+
+def variant_overrides(config: Path, fit_settings: list[str], common: list[str], flags: dict) -> list[str]:
+    """The overrides of one variant's loop: the common ones, then its fit settings appended to
+    the config's own `train.set` (which every round's fit starts from, `round.set` on top)."""
+    if not fit_settings:
+        return list(common)
+    base = dagger.load_plan(str(config), common, flags)["train.set"]
+    return [*common, f"train.set={json.dumps([*base, *fit_settings])}"]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--study", choices=sorted(STUDIES), required=True)
+    parser.add_argument("--variants", help="comma-separated, the study's by default")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="a loop setting for both loops (repeatable), e.g. rounds=2")
-    parser.add_argument("--out", type=Path, default=Path("runs/bench/ddg-study"))
+                        help="a loop setting for every loop (repeatable), e.g. rounds=2")
+    parser.add_argument("--out", type=Path, help="default runs/bench/<study>-study")
     parser.add_argument("--workers", type=int, default=2, help="Ray CPUs of the loops, and episode workers")
     parser.add_argument("--threads", type=int, default=None, help="torch threads of every fit")
     parser.add_argument("--agents", default="16,24,32", help="held-out agent counts (default 16,24,32)")
     parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
     parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
     args = parser.parse_args()
+    study = STUDIES[args.study]
+    names = args.variants.split(",") if args.variants else list(study)
+    unknown = [name for name in names if name not in study]
+    if unknown or not names:
+        parser.error(f"--variants: {', '.join(unknown) or 'none given'}; the {args.study} study has {', '.join(study)}")
     try:
         agent_counts = [int(a) for a in args.agents.split(",") if a]
     except ValueError:
         parser.error("--agents is a comma list of integers")
     if not agent_counts or min(agent_counts) < 1 or args.instances < 1:
         parser.error("agent counts and instances must be positive")
+    out = args.out or Path("runs/bench") / f"{args.study}-study"
     flags = {"workers": args.workers, "threads": args.threads}
-    try:  # both loops' settings checked before any work
-        plans = {mode: dagger.load_plan(str(config), args.overrides, {**flags, "out": str(args.out / mode)})
-                 for mode, config in LOOPS.items()}
+    runs = {}
+    try:  # every loop's settings checked before any work
+        for name in names:
+            config, fit_settings = study[name]
+            loop_flags = {**flags, "out": str(out / name)}
+            runs[name] = (config, variant_overrides(config, fit_settings, args.overrides, loop_flags), loop_flags)
+            dagger.load_plan(str(config), runs[name][1], loop_flags)
     except ConfigError as error:
         parser.error(str(error))
 
-    loops = {}
-    for mode, plan in plans.items():
-        print(f"== relabel.mode {mode}: {plan.out}", flush=True)
+    loops, first = {}, names[0]
+    for name, (config, overrides, loop_flags) in runs.items():
+        if name != first and config == runs[first][0] and not any(o.startswith("expert.") for o in args.overrides):
+            overrides.append(f"expert.data={out / first / 'expert'}")  # the same expert data: made once
+        plan = dagger.load_plan(str(config), overrides, loop_flags)
+        print(f"== {name}: {plan.out}", flush=True)
         try:
             dagger.Loop(plan).run()
         except dagger.Interrupted as error:
             raise SystemExit(f"interrupted: {error}; re-run the same command to continue") from None
         except dagger.DaggerError as error:
             raise SystemExit(f"error: {error}") from None
-        loops[mode] = dagger.read_state(plan.out)["result"]
+        loops[name] = dagger.read_state(plan.out)["result"]
 
-    variants = {mode: {"checkpoint": result["chosen"], "sample": True} for mode, result in loops.items()}
+    variants = {name: {"checkpoint": result["chosen"], "sample": True} for name, result in loops.items()}
     rows, wall = held_out.score(variants, agent_counts, args.instances, args.seed, args.workers)
     info = benchlib.machine()
     print(f"machine: {benchlib.machine_text(info)}, {info['date']}, commit {benchlib.commit()}, "
           f"load average {info['load_average_1min']:.1f}; held-out episodes in {wall:.0f} s")
-    print(f"{'round':>5} " + " ".join(f"{mode + ' (loop pick)':>20}" for mode in loops))
+    print(f"{'round':>5} " + " ".join(f"{name + ' (loop pick)':>24}" for name in loops))
     for k in range(max(len(result["rounds"]) for result in loops.values())):
-        cells = [f"{result['rounds'][k]['held_out_success']:>20.3f}" if k < len(result["rounds"]) else f"{'':>20}"
+        cells = [f"{result['rounds'][k]['held_out_success']:>24.3f}" if k < len(result["rounds"]) else f"{'':>24}"
                  for result in loops.values()]
         print(f"{k:>5} " + " ".join(cells))
-    held_out.print_rows(rows, "relabel.mode")
-    out = benchlib.write_results("ddg_study", {
-        "configs": {mode: str(path.relative_to(REPO)) for mode, path in LOOPS.items()}, "overrides": args.overrides,
+    held_out.print_rows(rows, "loop")
+    written = benchlib.write_results(f"{args.study}_study", {
+        "study": args.study, "loops_run": {name: {"config": str(config.relative_to(REPO)), "overrides": overrides}
+                                           for name, (config, overrides, _) in runs.items()},
         "seed": args.seed, "instances_per_cell": args.instances, "loops": loops, "rows": rows}, info=info)
-    print(f"wrote {out}")
+    print(f"wrote {written}")
 
 
 if __name__ == "__main__":

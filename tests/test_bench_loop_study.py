@@ -1,0 +1,29 @@
+"""bench/loop_study.py: each variant's loop differs from the recipe by its own settings alone."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import loop_study  # noqa: E402
+from pipeline import dagger  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_a_variant_appends_its_settings_to_every_fit(tmp_path):
+    flags = {"out": str(tmp_path / "x"), "workers": 1, "threads": None}
+    base = dagger.load_plan(str(loop_study.RECIPE), ["rounds=1"], flags)
+    config, settings = loop_study.STUDIES["options"]["future_actions"]
+    overrides = loop_study.variant_overrides(config, settings, ["rounds=1"], flags)
+    plan = dagger.load_plan(str(config), overrides, flags)
+    assert list(plan["train.set"]) == [*base["train.set"], "loss.future_actions=[4,2,1]"]
+    assert plan["round.set"] == base["round.set"] and plan["rounds"] == 1
+    assert plan.identity() != base.identity()
+    assert loop_study.variant_overrides(config, [], ["rounds=1"], flags) == ["rounds=1"]
+
+
+def test_unknown_variants_are_refused_with_exit_2():
+    done = subprocess.run([sys.executable, "bench/loop_study.py", "--study", "options", "--variants", "base,nope"],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "nope; the options study has base, future_actions" in done.stderr
