@@ -21,7 +21,7 @@ pytestmark = pytest.mark.heavy
 # checkpoint every 2, one relabel shard): each run resumes the previous one's work and dies
 # one stage further on.
 FAULTS = [
-    "checkpoint#3=kill",  # round 0's fit, writing step-4.ckpt (after step-2.ckpt and last.ckpt)
+    "checkpoint#4=kill@20000",  # round 0's fit, writing its final last.ckpt (after step-2, last, step-4)
     "dagger:round_0/select=kill",  # both candidates scored, the pick not yet recorded
     "replace:manifest.json#2=kill",  # round 1's relabel: its shard made, the manifest save cut
 ]
@@ -61,4 +61,7 @@ def test_a_loop_killed_in_each_stage_kind_ends_as_an_undisturbed_one(expert_data
     exported, expected = (Policy.load(folder / "policy.ckpt").model.state_dict() for folder in (out, undisturbed))
     assert all(torch.equal(exported[key], expected[key]) for key in expected)
     fits = out / "round_0" / "fit"
-    assert sorted(p.name for p in fits.iterdir()) == ["version_0"], "the killed fit was continued, not restarted"
+    # The fit was killed writing its final last.ckpt: its step-4.ckpt, whole, is the finished
+    # run's checkpoint, so the next run neither trained it again nor started a version_1.
+    assert sorted(p.name for p in fits.iterdir()) == ["version_0"]
+    assert "[dagger] training" not in (tmp_path / "killed-1.log").read_text()
