@@ -150,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     started_all = time.monotonic()
     with open(out / "device_check.log", "w") as log:
         step = Step(log)
-        step.say(f"[device_check] Python {sys.version.split()[0]} at {sys.executable}; out {out}")
+        source = (WHEELS / "SOURCE").read_text().strip() if (WHEELS / "SOURCE").is_file() else "unknown"
+        step.say(f"[device_check] Python {sys.version.split()[0]} at {sys.executable}; source {source} "
+                 f"(bench/prepare_device.py); out {out}")
 
         started = time.monotonic()
         wheels = missing_wheels()
@@ -185,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
 
         total = time.monotonic() - started_all
         step.say(f"[device_check] total {total:.0f} s")
-    (out / "device_check.json").write_text(json.dumps({"python": sys.version.split()[0], "steps": step.times,
+    (out / "device_check.json").write_text(json.dumps({"python": sys.version.split()[0], "source": source,
+                                                       "steps": step.times,
                                                        "total_s": total, "exit_code": code}, indent=1) + "\n")
     return code
 

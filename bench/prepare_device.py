@@ -10,8 +10,8 @@ carried paths. The wheels are the project's dependencies that the image lacks, w
 requirements that it lacks, at the versions installed here (those this checkout's tests ran
 with), built for CPython 3.12 on manylinux x86-64 or pure Python. Ray cannot travel (its cp312
 wheel is 81 MB): the check plays `training evaluate --workers 1`, in one process, without it.
-`.whl/` is ignored by git; bench/device_check.py installs it there. Prints each wheel and the
-sizes; exit 1 when a download fails or the carry would pass 64 MiB, 2 on bad arguments.
+`.whl/` is ignored by git; bench/device_check.py installs it there and records `.whl/SOURCE`,
+the commit the carry was made from (the copy there has no .git). Prints each wheel and the sizes; exit 1 when a download fails or the carry would pass 64 MiB, 2 on bad arguments.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from typing import Callable, Iterable
 
 REPO = Path(__file__).resolve().parents[1]
 WHEELS = REPO / ".whl"
+SOURCE = "SOURCE"  # in WHEELS: the commit the carry was made from
 LIMIT_BYTES = 64 * 2**20  # the device tool's limit on a call's working tree and carried paths
 PYTHON = "3.12"  # the lent machine's interpreter
 PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64",
@@ -133,9 +134,21 @@ def download(names: list[str], version: Callable[[str], str], dest: Path) -> lis
         else:
             wheel.unlink()
     for path in dest.iterdir():
-        if path.suffix != ".whl":
-            path.unlink()  # pip's partial downloads
+        if path.is_file() and path.suffix != ".whl":
+            path.unlink()  # pip's partial downloads, an older SOURCE
     return kept
+
+
+def write_source(dest: Path, repo: Path = REPO) -> str:
+    """dest/SOURCE: the commit this carry was made from, "+changes" when the working tree
+    differs from it (a lent machine's copy has no .git: device_check records this instead)."""
+    from mapf.io_util import source_commit
+
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo, capture_output=True,
+                            text=True).stdout
+    source = source_commit(repo) + ("+changes" if status.strip() else "")
+    (dest / SOURCE).write_text(source + "\n")
+    return source
 
 
 def mib(size: int) -> str:
@@ -169,11 +182,12 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"error: no wheel for {', '.join(missing)}", file=sys.stderr)
         return 1
+    print(f"{WHEELS.name}/{SOURCE}: {write_source(WHEELS)}")
     tree, tree_files = travel_size(REPO)
     carried, carried_files = travel_size(REPO, [WHEELS])
     fits = carried <= LIMIT_BYTES
-    print(f"working tree {mib(tree)} ({tree_files} files) + .whl/ {mib(carried - tree)} ({carried_files - tree_files} "
-          f"wheels) = {mib(carried)} of {mib(LIMIT_BYTES)}: {'fits' if fits else 'TOO LARGE'}")
+    print(f"working tree {mib(tree)} ({tree_files} files) + .whl/ {mib(carried - tree)} ({len(wheels)} wheels) "
+          f"= {mib(carried)} of {mib(LIMIT_BYTES)}: {'fits' if fits else 'TOO LARGE'}")
     return 0 if fits else 1
 
 

@@ -132,6 +132,20 @@ def test_the_size_check_counts_what_a_call_sends(tmp_path):
     assert prepare_device.travel_size(tmp_path, [tmp_path / ".whl"]) == (1815, 4)
 
 
+def test_the_carry_names_its_commit_and_whether_the_tree_differed(tmp_path):
+    git(tmp_path, "init", "-q")
+    (tmp_path / "a.py").write_text("1\n")
+    git(tmp_path, "add", "a.py")
+    git(tmp_path, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "a")
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=tmp_path, capture_output=True,
+                          text=True).stdout.strip()
+    (tmp_path / ".whl").mkdir()
+    assert prepare_device.write_source(tmp_path / ".whl", tmp_path) == head
+    (tmp_path / "a.py").write_text("2\n")
+    assert prepare_device.write_source(tmp_path / ".whl", tmp_path) == head + "+changes"
+    assert (tmp_path / ".whl" / "SOURCE").read_text() == head + "+changes\n"
+
+
 def test_device_check_installs_only_the_wheels_missing_here(tmp_path, monkeypatch):
     version = importlib.metadata.version("pyyaml")
     for name in (f"PyYAML-{version}-py3-none-any.whl", "PyYAML-0.0.1-py3-none-any.whl",
