@@ -24,8 +24,9 @@ ran 16x slower). `--parts` reruns some parts only (a retry inside a lent machine
 Writes bench/results/gpu_check.json (machine with CPU flags, GPU, torch, date, commit, every
 part's command, exit code and time, the parts' own rows) after each part; with `--out DIR` also
 DIR/gpu_check.json, the table DIR/gpu_check.txt and each part's whole output DIR/<part>.log.
-Record the table with the card's name in docs/BENCHMARKS.md. Exit 1 when a part failed, 2 on
-bad arguments.
+Record the table with the card's name in docs/BENCHMARKS.md. Exit 1 when a part failed (its exit
+code, a training variant's error, or fewer episodes than asked for: the table's FAILED lines),
+2 on bad arguments.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ LIMITS = {"train": 330, "rollout": 90, "evaluate": 120}
 QUICK_CPU_LIMITS = {"train": 600, "rollout": 300, "evaluate": 300}
 H100_TARGET_ROWS_PER_S = 40_000  # issue 13: the paper model on one H100
 PAPER_STEP_S = {1000: 0.12, 5000: 0.65}  # LC-MAPF's whole closed-loop step on one GPU
+EVAL_EPISODES = {False: 4, True: 1}  # evaluate's episodes (instances of one agent count), by --quick
 
 
 class UsageError(ValueError):
@@ -135,12 +137,12 @@ def plan(args: argparse.Namespace, scratch: Path, bf16: bool) -> dict[str, list[
             train += ["--compile-backend", "aot_eager"]
         rollout += ["--agents", "8", "--size", "32", "--steps", "2", "--model-steps", "1"]  # paper model, 8 agents
         evaluate += ["--checkpoint", str(paper_checkpoint(scratch / "quick.ckpt", "configs/train/quick.yaml")),
-                     "--agents", "8", "--max-instances", "1"]
+                     "--agents", "8", "--max-instances", str(EVAL_EPISODES[True])]
     else:
         train += ["--config", "configs/train/lcmapf-3m.yaml"]
         rollout += ["--model-steps", "5"]  # 1,000 and 5,000 agents (the script's default)
         evaluate += ["--checkpoint", str(paper_checkpoint(scratch / "paper.ckpt")), "--agents", "16",
-                     "--max-instances", "4"]
+                     "--max-instances", str(EVAL_EPISODES[False])]
     # The large-scale experiment's first row (one 256 x 256 map, 1,000 agents, a step cap; issue
     # 30 item 4) becomes a part here once the fidelity issue has its command: add its name to
     # PARTS and LIMITS, its command to this dict and its row to `table`.
@@ -170,6 +172,17 @@ def run_part(name: str, command: list[str], limit_s: float, env: dict[str, str],
         print("\n".join(output.strip().splitlines()[-8:]), flush=True)
     return {"part": name, "command": command, "exit_code": code, "wall_s": wall, "limit_s": limit_s,
             "started_unix": time.time() - wall}
+
+
+def problems(report: dict) -> list[str]:
+    """What failed: a part's exit code, a training variant's error, episodes that did not play."""
+    found = [f"{part['part']}: exit {part['exit_code']}" for part in report["parts"] if part["exit_code"] != 0]
+    found += [f"train {row['precision']} {'compiled' if row['compile'] else 'eager'}: {row['error']}"
+              for row in (report.get("train") or {}).get("results", []) if "error" in row]
+    if "evaluate" in report and len(report["evaluate"]["episodes"]) < EVAL_EPISODES[report["quick"]]:
+        found.append(f"evaluate: {len(report['evaluate']['episodes'])} of {EVAL_EPISODES[report['quick']]} "
+                     f"episodes played")
+    return found
 
 
 def fresh_json(name: str, since: float) -> dict:
@@ -230,6 +243,7 @@ def table(report: dict) -> str:
                         f"({sum(e['decision_time'] for e in episodes) / max(sum(e['runtime'] for e in episodes), 1e-9):.0%} "
                         f"in the policy)" if episodes else ""))
     lines.append("")
+    lines += [f"FAILED {problem}" for problem in problems(report)]
     lines.append(f"{'part':<10} {'exit':>4} {'wall s':>7} {'limit s':>8}")
     for part in report["parts"]:
         lines.append(f"{part['part']:<10} {part['exit_code']:>4} {part['wall_s']:>7.0f} {part['limit_s']:>8.0f}")
@@ -291,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(text)
     print(f"wrote {path.relative_to(REPO)}" + (f" and {args.out}/gpu_check.{{json,txt}}" if args.out else ""))
-    return 0 if all(part["exit_code"] == 0 for part in report["parts"]) else 1
+    return 1 if problems(report) else 0
 
 
 if __name__ == "__main__":

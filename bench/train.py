@@ -197,8 +197,9 @@ def run_variants(args: argparse.Namespace) -> None:
             done = subprocess.run(command, capture_output=True, text=True, cwd=REPO,
                                   env={**os.environ, "TORCHINDUCTOR_CACHE_DIR": cache})
         if done.returncode != 0:
-            tail = done.stderr.strip().splitlines()[-1:] or ["?"]
-            results.append({"precision": precision, "compile": compiled, "error": tail[0]})
+            tail = done.stderr.strip().splitlines() or ["?"]
+            print("\n".join(tail[-30:]), flush=True)  # the whole traceback's end: a GPU's first try must say why
+            results.append({"precision": precision, "compile": compiled, "error": tail[-1]})
         else:
             result = json.loads(done.stdout.strip().splitlines()[-1])
             result["model_flops_per_s"] = result["flops_per_row"] * result["rows_per_s"]

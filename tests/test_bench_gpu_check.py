@@ -88,6 +88,10 @@ def test_the_table_says_why_a_row_is_missing():
     text = gpu_check.table(report(train={"config": "configs/train/quick.yaml", "results": [row, failed]}))
     assert re.search(r"32-true eager\s+1,234\s+25\.0%\s+1,024\s+3", text)
     assert "32-true compiled" in text and "failed: RuntimeError: inductor" in text
+    assert "FAILED train 32-true compiled: RuntimeError: inductor" in text
+    played = report(parts=[{"part": "evaluate", "exit_code": 0, "wall_s": 5.0, "limit_s": 300}],
+                    evaluate={"workers": 1, "episodes": []})
+    assert gpu_check.problems(played) == ["evaluate: 0 of 1 episodes played"]
     assert text.count("left out: this CPU has neither amx_bf16 nor avx512_bf16") == 2
     cuda = report(train={"config": "configs/train/lcmapf-3m.yaml", "results": [{**row, "rows_per_s": 50_000.0}]},
                   device="cuda", quick=False, bf16=True)
