@@ -40,9 +40,8 @@ from evaluation.variants import compile_setting, ModelSupport, POLICY_KINDS, Pol
 from mapf import config, faults
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text, package_version
-from tokenizer.vocab import NEIGHBOUR_RULES
+from tokenizer.vocab import NEIGHBOUR_RULES, NUM_SLOTS  # slots: the largest useful neighbour limit
 
-NUM_SLOTS = 13  # adjacency width (docs/design.md, tokens): the largest useful neighbour limit
 
 
 class EvaluationInputError(ValueError):

@@ -17,9 +17,8 @@ from typing import Any, Protocol
 import numpy as np
 
 import mapf
+from tokenizer.history import empty_history, push_history
 
-HISTORY_LENGTH = 5
-NO_MOVE = -1  # history entry before the episode had five steps (token `n`)
 # What an agent's history holds: the move it made ("executed", the default) or the action it
 # chose, whether or not a collision cancelled it ("intended").
 HISTORIES = ("executed", "intended")
@@ -39,15 +38,6 @@ class EvalPolicy(Protocol):
 
     def episode_info(self) -> dict[str, Any]:
         """Extra per-episode fields for the results row (e.g. whether the expert solved it)."""
-
-
-def empty_history(num_agents: int) -> np.ndarray:
-    return np.full((num_agents, HISTORY_LENGTH), NO_MOVE, dtype=np.int8)
-
-
-def push_history(history: np.ndarray, moves: np.ndarray) -> np.ndarray:
-    """Drop each agent's oldest move and append the newest (oldest first, as the tokens are)."""
-    return np.concatenate([history[:, 1:], moves[:, None].astype(np.int8)], axis=1)
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 from mapf._native import DistanceTable
 from mapf.generators import MAP_GENERATORS, benchmark_map_hashes, generate_map, is_benchmark_map
-from mapf.grid import ACTION_DELTAS, Grid, GridLike, as_grid, map_hash
+from mapf.grid import ACTION_DELTAS, ACTION_NAMES, NUM_ACTIONS, Grid, GridLike, as_grid, map_hash
 from mapf.instances import DEFAULT_EPISODE_STEPS, Instance, check_instance, sample_instance
 from mapf.movingai import read_movingai_map, read_movingai_scen, write_movingai_map, write_movingai_scen
 from mapf.paths import (InvalidPlan, LowerBounds, actions_from_paths, arrival_times, lower_bounds, makespan,

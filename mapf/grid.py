@@ -22,6 +22,8 @@ _CHAR_LABEL = {char: label for label, char in _LABEL_CHAR.items()}
 
 # Moves of the five actions (docs/design.md 3.1): wait, up, down, left, right.
 ACTION_DELTAS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
+ACTION_NAMES = ("wait", "up", "down", "left", "right")  # action ids 0..4, ACTION_DELTAS' rows
+NUM_ACTIONS = len(ACTION_NAMES)
 
 
 class Grid:

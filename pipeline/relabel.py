@@ -48,7 +48,8 @@ from pipeline.stats import ShardStats
 from storage.plans import Plan, tokenize
 from storage.writer import file_sha256
 from evaluation.cli import checkpoint_problem
-from evaluation.episode import HISTORY_LENGTH, empty_history, push_history
+from tokenizer.history import empty_history, push_history
+from tokenizer.vocab import HISTORY_LENGTH
 
 MODES = ("periodic", "ddg")
 

@@ -2,7 +2,8 @@
 
 Knows nothing of training: it stores agent rows (tokens, action, adjacency) grouped into
 samples, with provenance, and streams them back. Schema v2 stores the plans the tokens come
-from instead; only storage.plans (imported on first use) knows MAPF and the tokenizer.
+from instead; only storage.plans (imported on first use) knows MAPF and the tokenizer (the
+schema takes the format's sizes from them).
 
 The names below are imported on first use (PEP 562): the readers import torch, the writers
 zarr and webdataset, which a command's `--help` or a usage error should not wait for.

@@ -39,15 +39,18 @@ from typing import Any
 
 import numpy as np
 
+from mapf.grid import NUM_ACTIONS
+from tokenizer import vocab
+
 SCHEMA_VERSION = 1  # the writers' default
 PLANS_VERSION = 2
 KNOWN_SCHEMA_VERSIONS = (1, PLANS_VERSION)
 
 FORMATS = ("zarr", "webdataset")  # the shard formats a dataset may hold
-NUM_TOKENS = 256  # tokens per agent row
-NUM_SLOTS = 13  # adjacency slots per agent row (itself first)
-NUM_ACTIONS = 5  # 0 wait, 1 up, 2 down, 3 left, 4 right
-TOKEN_LIMIT = 67  # every token id is below this (vocabulary size of tokenizer v1)
+# The token format's sizes are the tokenizer's: tokens and adjacency slots (itself first) per
+# agent row, and the bound of every token id; actions are mapf's (0 wait, 1 up, 2 down, 3 left,
+# 4 right: NUM_ACTIONS of them).
+NUM_TOKENS, NUM_SLOTS, TOKEN_LIMIT = vocab.NUM_TOKENS, vocab.NUM_SLOTS, vocab.VOCAB_SIZE
 # The tokenizer's neighbour rule of a dataset or shard that records none (made before the option
 # existed): tokenizer.DEFAULT_NEIGHBOURS, written here so v1 reads need no tokenizer (tested equal).
 DEFAULT_NEIGHBOURS = "path"

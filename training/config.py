@@ -15,6 +15,7 @@ from typing import Any
 from mapf.config import (ConfigError, Setting, Values, boolean, check, check_fields, checked, choice, collect,
                          dataclass_schema, integer, items, list_of, number, text)
 from storage.schema import FORMATS
+from tokenizer import vocab
 
 __all__ = ["ConfigError", "ModelConfig", "SCHEMA", "build_config", "load_config"]
 
@@ -29,10 +30,11 @@ DECAYS = ("matrices", "all_2d")
 class ModelConfig:
     """Shape of the LC-MAPF network (docs/design.md, the model). Defaults: the paper's 3.24 M model."""
 
-    vocab_size: int = checked(67, POSITIVE)
-    num_tokens: int = checked(256, POSITIVE)  # observation length
-    num_slots: int = checked(13, POSITIVE)  # agent slots in the observation = adjacency width
-    pad_token: int = checked(66, integer(minimum=0))
+    # The observation the network reads: the tokenizer's format by default.
+    vocab_size: int = checked(vocab.VOCAB_SIZE, POSITIVE)
+    num_tokens: int = checked(vocab.NUM_TOKENS, POSITIVE)  # observation length
+    num_slots: int = checked(vocab.NUM_SLOTS, POSITIVE)  # agent slots in the observation = adjacency width
+    pad_token: int = checked(vocab.PAD, integer(minimum=0))
     width: int = checked(192, POSITIVE)  # encoder residual stream
     heads: int = checked(3, POSITIVE)  # every attention layer: 3 heads of 64 (inner width 192)
     head_dim: int = checked(64, POSITIVE)

@@ -29,12 +29,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mapf.grid import NUM_ACTIONS
+from tokenizer.vocab import SLOT_TOKENS, WINDOW_CELLS
 from training.blocks import Block, RMSNorm
 from training.config import ModelConfig
 
-NUM_ACTIONS = 5
-WINDOW_TOKENS = 121  # the 11x11 window comes first in an observation
-SLOT_TOKENS = 10  # then 13 agent slots of 10 tokens each
+# An observation is the 11x11 window's WINDOW_TOKENS, then num_slots agent slots of SLOT_TOKENS each.
+WINDOW_TOKENS = WINDOW_CELLS
 
 
 def _block(config: ModelConfig, width: int, context_width: int | None = None) -> Block:

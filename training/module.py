@@ -11,11 +11,11 @@ import torch.nn.functional as F
 from lightning.pytorch.strategies import Strategy
 from torchmetrics.classification import MulticlassAccuracy
 
+from mapf.grid import ACTION_NAMES
 from training.config import ModelConfig
 from training.model import NUM_ACTIONS, LCMAPF
 from training.versions import CHECKPOINT_KEY
 
-ACTION_NAMES = ("wait", "up", "down", "left", "right")
 
 
 def warmup_cosine_lr(step: int, lr: float, min_lr: float, warmup_steps: int, decay_steps: int) -> float:

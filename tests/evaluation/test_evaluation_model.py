@@ -13,7 +13,8 @@ from evaluation_helpers import expert_samples, make_instance, train_tiny_model, 
 from evaluation.held_out import held_out_instances, success_rate
 from training.policy import ModelPolicy
 from evaluation.baseline_policies import GreedyPolicy
-from evaluation.episode import empty_history, run_episode
+from evaluation.episode import run_episode
+from tokenizer.history import empty_history
 
 # Heavy: the module trains its tiny model (about 15 s on 2 loaded cores) and plays ~40 episodes.
 pytestmark = pytest.mark.heavy

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from evaluation_helpers import evaluate_main, make_instance
-from evaluation.episode import NO_MOVE, run_episode
+from evaluation.episode import run_episode
+from tokenizer.history import NOT_YET
 
 
 class ScriptedPolicy:
@@ -41,8 +42,8 @@ def test_the_history_holds_the_moves_made_or_the_actions_chosen(history, recorde
     instance = make_instance(np.zeros((2, 3), dtype=bool), [[0, 0], [1, 1], [1, 2]], [[0, 2], [0, 1], [1, 2]])
     policy = ScriptedPolicy([[4, 1, 2], [4, 1, 0]])
     episode = run_episode(policy, instance, seed=0, record=True, history=history)
-    assert (policy.seen[0] == NO_MOVE).all()
-    assert policy.seen[1][:, -1].tolist() == recorded and (policy.seen[1][:, :-1] == NO_MOVE).all()
+    assert (policy.seen[0] == NOT_YET).all()
+    assert policy.seen[1][:, -1].tolist() == recorded and (policy.seen[1][:, :-1] == NOT_YET).all()
     np.testing.assert_array_equal(episode.trajectory[1], [[0, 1], [1, 1], [1, 2]])  # the world is the same
     with pytest.raises(ValueError, match="history must be one of executed, intended, got 'chosen'"):
         run_episode(policy, instance, seed=0, history="chosen")

@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 import mapf
 from evaluation_helpers import make_instance
 from evaluation.baseline_policies import ACTION_DELTAS, GreedyPolicy, RandomPolicy
-from evaluation.episode import empty_history, NO_MOVE, push_history
+from tokenizer.history import NOT_YET, empty_history, push_history
 
 
 def test_moves_between_and_history() -> None:
@@ -19,7 +19,7 @@ def test_moves_between_and_history() -> None:
     with pytest.raises(ValueError, match="not one move"):
         mapf.moves_between(np.array([[0, 0]]), np.array([[1, 1]]))
     history = empty_history(2)
-    assert history.dtype == np.int8 and (history == NO_MOVE).all()
+    assert history.dtype == np.int8 and (history == NOT_YET).all()
     for move in (4, 1, 0, 2, 3, 1):
         history = push_history(history, np.array([move, 0], dtype=np.int8))
     assert history[0].tolist() == [1, 0, 2, 3, 1]  # the last five, oldest first

@@ -11,7 +11,8 @@ import mapf
 from evaluation_helpers import make_instance
 from evaluation.baselines import load_published, REFERENCE_ALGORITHM
 from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolicy
-from evaluation.episode import NO_MOVE, run_episode
+from evaluation.episode import run_episode
+from tokenizer.history import NOT_YET
 from evaluation.suites import load_suite
 
 
@@ -52,8 +53,8 @@ def test_hand_made_episode_metrics() -> None:
                                                         [[0, 1], [1, 1], [1, 2]],
                                                         [[0, 2], [0, 1], [1, 2]]])
     # The history holds actual moves: agent 1's cancelled "up" and agent 2's bump are waits.
-    assert (policy.seen[0] == NO_MOVE).all()
-    assert policy.seen[1][:, -1].tolist() == [4, 0, 0] and (policy.seen[1][:, :-1] == NO_MOVE).all()
+    assert (policy.seen[0] == NOT_YET).all()
+    assert policy.seen[1][:, -1].tolist() == [4, 0, 0] and (policy.seen[1][:, :-1] == NOT_YET).all()
     assert episode.info == {"scripted": True}
     assert episode.runtime >= episode.decision_time > 0
 

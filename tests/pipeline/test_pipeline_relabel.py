@@ -22,7 +22,7 @@ from pipeline.stats import ShardStats
 from storage.writer import file_sha256
 from pipeline_helpers import COMMON, run_main
 from tokenizer.vocab import TOKENIZER_VERSION
-from evaluation.episode import empty_history, push_history
+from tokenizer.history import empty_history, push_history
 
 
 class WaitingPolicy:

@@ -282,3 +282,22 @@ def test_future_actions_set_the_heads():
         build_config({}, ["loss.future_actions=[4,2,1]", "model.future_heads=1"])
     with pytest.raises(ConfigError, match="head norm"):
         build_config({}, ["model.head_norm=tokens"])
+
+
+def test_the_model_reads_the_tokenizers_format():
+    """The network's defaults are the tokenizer's vocabulary, length, slots and pad; a tokenized
+    observation fits it (a test that fails when either side changes alone)."""
+    import mapf
+    import tokenizer
+
+    config = ModelConfig()
+    assert (config.vocab_size, config.num_tokens, config.num_slots, config.pad_token) == (
+        tokenizer.VOCAB_SIZE, tokenizer.NUM_TOKENS, tokenizer.NUM_SLOTS, tokenizer.PAD)
+    grid = mapf.generate_map("random", 3, height=12, width=12)
+    starts, goals = mapf.sample_instance(grid, 5, 3)
+    tokens, adjacency = tokenizer.tokenize(grid, starts, goals, tokenizer.empty_history(5))
+    assert tokens.shape == (5, config.num_tokens) and adjacency.shape == (5, config.num_slots)
+    assert int(tokens.max()) < config.vocab_size and (tokens[:, -1] == config.pad_token).all()
+    with torch.no_grad():
+        logits = tiny_model()(torch.from_numpy(tokens.astype(np.int64)), torch.from_numpy(adjacency.astype(np.int64)))
+    assert logits.shape == (5, mapf.NUM_ACTIONS)
