@@ -42,7 +42,7 @@ REPO = Path(__file__).resolve().parents[1]
 WHEELS = REPO / ".whl"
 SITE = Path("/tmp/lcmapf-site")
 NATIVE = ("mapf._native", "expert._native", "tokenizer._native")
-BUILD_LIMIT_S = 300  # 16 cores build the three modules in about a minute (not yet measured on one)
+BUILD_LIMIT_S = 120  # 35 s measured on 2 EPYC cores; with gpu_check's limits a call ends inside 10 minutes
 
 
 class Step:

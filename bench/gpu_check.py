@@ -50,9 +50,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
 PARTS = ("train", "rollout", "evaluate")
-# Seconds per part: the whole check stays under 8 minutes on one GPU (train: two cold compiles
-# of the paper model). A dry run on a loaded CPU gets more room: its figures do not matter.
-LIMITS = {"train": 330, "rollout": 90, "evaluate": 120}
+# Seconds per part: 7.5 minutes at most on one GPU (train: two cold compiles of the paper model),
+# so with device_check's build (2 minutes at most) a lent machine's call ends inside its 10. A
+# dry run on a loaded CPU gets more room: its figures do not matter.
+LIMITS = {"train": 300, "rollout": 60, "evaluate": 90}
 QUICK_CPU_LIMITS = {"train": 600, "rollout": 300, "evaluate": 300}
 H100_TARGET_ROWS_PER_S = 40_000  # issue 13: the paper model on one H100
 PAPER_STEP_S = {1000: 0.12, 5000: 0.65}  # LC-MAPF's whole closed-loop step on one GPU
