@@ -39,7 +39,7 @@ from evaluation.summary import episode_key, format_table, summarize, variant_lab
 from evaluation.variants import compile_setting, ModelSupport, POLICY_KINDS, PolicySpec, SHIELDED_KINDS, should_compile
 from mapf import config, faults
 from mapf.cli_util import fail
-from mapf.io_util import atomic_write_text, package_version
+from mapf.io_util import atomic_write_text, output_folder_problem, package_version
 from tokenizer.vocab import NEIGHBOUR_RULES, NUM_SLOTS  # slots: the largest useful neighbour limit
 
 
@@ -267,8 +267,9 @@ def resolve_settings(args: argparse.Namespace, model: ModelSupport | None = None
     if s["address"]:
         check_address(s["address"])  # before any episode: ray.init would retry for minutes
     out = Path(s["out"])
-    if out.exists() and not out.is_dir():
-        raise EvaluationInputError(f"{out}: --out exists and is not a folder")
+    problem = output_folder_problem(out, "--out", RUN_FILE)  # never into an unrelated folder
+    if problem:
+        raise EvaluationInputError(problem)
     settings = Settings(
         benchmark=benchmark, suites=suites, agents=agents, max_instances=s["max_instances"],
         variants=variants, reference=reference, seed=s["seed"], workers=s["workers"], threads=s["threads"],

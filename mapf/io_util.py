@@ -59,3 +59,31 @@ def package_version() -> str:
         return metadata.version("lcmapf")
     except metadata.PackageNotFoundError:
         return "unknown"
+
+
+def output_folder_problem(path: str | os.PathLike, flag: str, marker: str | None = None) -> str | None:
+    """Why a command may not write its output into `path` (None: it may), one line naming `flag`:
+    it must be a folder, or creatable, and writable; with `marker` (the file a run of the same
+    command leaves there, e.g. a manifest) an existing folder must be empty or hold that file, so
+    that a run never writes into an unrelated folder."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            return f"{flag} {path}: exists and is not a folder"
+        if marker is not None and not (path / marker).exists() and any(path.iterdir()):
+            return f"{flag} {path}: folder is not empty and holds no {marker} of an earlier run; choose a new or empty folder"
+        folder = path
+    else:
+        folder = path.absolute().parent
+        while not folder.exists():
+            folder = folder.parent
+        if not folder.is_dir():
+            return f"{flag} {path}: cannot be created, {folder} is not a folder"
+    # os.access does not see read-only mounts for every user (root): try, and leave nothing.
+    import tempfile
+
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".lcmapf-write-check-", dir=folder))
+    except OSError as error:
+        return f"{flag} {path}: cannot write in {folder}: {error.strerror or error}"
+    return None

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from expert.solver import MODES as EXPERT_MODES
+from mapf.generators import MAP_GENERATORS
 from storage.schema import KNOWN_SCHEMA_VERSIONS
 from storage.schema import FORMATS
 from tokenizer.vocab import DEFAULT_NEIGHBOURS, NEIGHBOUR_RULES
@@ -51,7 +52,8 @@ def _map_params(value: Any) -> dict[str, dict[str, Any]]:
 POSITIVE = integer(minimum=1)
 TOO_LONG = ("drop", "cut")  # what becomes of a plan longer than max_episode_steps
 WAIT_CAP_SCOPES = ("instance", "pooled")
-NAMES = list_of(text(), unique=True)
+# Map types, each a generator's name: an unknown one is named first, before any other check.
+NAMES = list_of(choice(MAP_GENERATORS, what="map type"), unique=True)
 
 
 @dataclass(frozen=True)

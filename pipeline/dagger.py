@@ -47,7 +47,7 @@ import mapf
 from mapf.config import (ConfigError, Setting, Values, boolean, choice, integer, list_of, number, resolve,
                          text)
 from mapf import faults
-from mapf.io_util import atomic_write_text, package_version, source_commit
+from mapf.io_util import atomic_write_text, output_folder_problem, package_version, source_commit
 
 REPO = Path(__file__).resolve().parents[1]
 MODES = ("aggregate", "fine_tune")
@@ -182,6 +182,9 @@ def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> 
     values = resolve(SCHEMA, path=path, overrides=overrides,
                      flags={key: (f"--{key}", value) for key, value in flags.items()})
     out = Path(values["out"])
+    problem = output_folder_problem(out, values.origin("out"), STATE)
+    if problem:
+        raise ConfigError(problem)
     if values["init.checkpoint"] is not None:
         _init_checkpoint_path(values)
     if values["relabel.share"] is not None and values["round.mode"] != "aggregate":

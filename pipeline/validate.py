@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from pipeline.faults import ENV_VAR as FAULT_ENV_VAR
 from pipeline.faults import Fault, parse_faults
 from pipeline.shard_plan import ShardSpec, plan_shards
 from pipeline.seeds import InstanceSeeds, instance_seed
+from mapf.io_util import output_folder_problem
 from storage.manifest import MANIFEST_NAME
 
 PROBE_MAPS = 32  # maps per type generated up front to check that the agent counts fit
@@ -136,28 +136,9 @@ def benchmark_hashes(setting: str) -> tuple[frozenset[str], str]:
 
 def check_output_folder(out: str) -> None:
     """`out` must be a writable folder (or creatable), empty or holding a dataset."""
-    path = Path(out)
-    if path.exists():
-        if not path.is_dir():
-            raise ConfigError(f"--out {out}: exists and is not a folder")
-        if not (path / MANIFEST_NAME).exists() and any(path.iterdir()):
-            raise ConfigError(f"--out {out}: folder is not empty and holds no dataset; choose a new or empty folder")
-        _check_writable(path, out)
-        return
-    parent = path.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ConfigError(f"--out {out}: cannot be created, {parent} is not a folder")
-    _check_writable(parent, out)
-
-
-def _check_writable(folder: Path, out: str) -> None:
-    # os.access does not see read-only mounts for every user (root): try, and leave nothing.
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".lcmapf-write-check-", dir=folder))
-    except OSError as e:
-        raise ConfigError(f"--out {out}: cannot write in {folder}: {e.strerror or e}") from None
+    problem = output_folder_problem(out, "--out", MANIFEST_NAME)
+    if problem:
+        raise ConfigError(problem)
 
 
 def check_existing_dataset(out: str, content: dict[str, Any]) -> None:

@@ -16,6 +16,7 @@ from lightning.pytorch.loggers import TensorBoardLogger
 
 from storage import StorageError
 from mapf.config import items
+from mapf.io_util import output_folder_problem
 from storage.manifest import load_all
 from storage.reader import check_future_labels
 from storage.shards import check_present
@@ -61,6 +62,9 @@ def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
         neighbours = dataset_neighbours(manifests)  # the network learns, and later plays, this observation
     except (StorageError, OSError) as error:
         raise FitError(f"dataset {' + '.join(data_path) if isinstance(data_path, list) else data_path}: {error}") from None
+    problem = output_folder_problem(config["run_dir"], "run_dir")
+    if problem:
+        raise FitError(problem)
     metadata = run_metadata(config, manifest_id, schema_version, neighbours)
     try:
         target = resolve_run(config["run_dir"], config["name"], resume, lambda path: _examine(path, metadata))

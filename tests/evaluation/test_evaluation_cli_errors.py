@@ -73,6 +73,19 @@ def test_an_unreachable_cluster_is_refused_at_once(capsys, benchmark_dir: Path, 
     assert not (tmp_path / "out").exists()
 
 
+def test_an_unrelated_out_folder_is_refused(capsys, benchmark_dir: Path, tmp_path: Path) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "summary.json").write_text("my own numbers")
+    _fails(capsys, ["--policy", "greedy", "--benchmark", str(benchmark_dir), "--suite", "puzzles", "--out", str(mine)],
+           "folder is not empty and holds no run.json of an earlier run")
+    assert (mine / "summary.json").read_text() == "my own numbers"
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    _fails(capsys, ["--policy", "greedy", "--benchmark", str(benchmark_dir), "--suite", "puzzles",
+                    "--out", str(blocker)], "exists and is not a folder")
+
+
 def test_bad_model_values(capsys, benchmark_dir: Path, tmp_path: Path) -> None:
     ckpt = tmp_path / "m.ckpt"
     ckpt.write_text("x")

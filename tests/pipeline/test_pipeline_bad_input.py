@@ -67,6 +67,7 @@ def test_bad_config_files_name_file_and_line(tmp_path, capsys):
     "args, message",
     [
         (["--maps", "mazes,forest", "--mix", "0.5,0.5"], "unknown map type 'forest'"),
+        (["--maps", "nonsense,random,house"], "--maps: unknown map type 'nonsense'"),  # before the mix
         (["--agents", "16,5000"], "--agents 5000 does not fit 'mazes' maps"),
         (["--benchmark", "/nonexistent/bench"], "--benchmark /nonexistent/bench: not a folder"),
     ],
@@ -87,7 +88,7 @@ def test_unwritable_or_unsuitable_folders_are_refused(tmp_path, capsys):
     (busy / "notes.txt").write_text("mine")
     capsys.readouterr()
     assert run_main(["generate", *COMMON, "--out", str(busy)]) == 2
-    assert "not empty and holds no dataset" in capsys.readouterr().err
+    assert "not empty and holds no manifest.json of an earlier run" in capsys.readouterr().err
     assert sorted(p.name for p in busy.iterdir()) == ["notes.txt"]
 
 

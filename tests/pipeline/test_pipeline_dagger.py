@@ -52,6 +52,17 @@ def test_bad_settings_are_refused_before_any_work(tmp_path, capsys, flags, messa
     assert not out.exists()
 
 
+def test_an_unsuitable_out_folder_is_refused_with_one_line(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    for out, message in ((blocker, "--out " + str(blocker) + ": exists and is not a folder"),
+                         (Path("/proc/lcmapf-dagger-test"), "cannot write in /proc")):
+        assert run_main(["dagger", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and err.count("\n") == 0
+    assert blocker.read_text() == "not a folder"
+
+
 def test_a_stage_in_progress_resumes_with_the_config_it_started_with(tmp_path, monkeypatch):
     """As after an upgrade that changed a default: the stage keeps its recorded config, all but
     the run settings (here --workers), which come from the new run."""

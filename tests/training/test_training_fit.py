@@ -251,3 +251,14 @@ def test_a_run_over_folders_of_both_schema_versions_records_each(tmp_path):
     storage.Manifest.create(tmp_path / "round", {"round": 1}, schema_version=2)
     assert dataset_identity([str(tmp_path / "expert"), str(tmp_path / "round")])[1] == [1, 2]
     assert dataset_identity(str(tmp_path / "round"))[1] == 2
+
+
+def test_a_run_dir_that_is_a_file_is_refused_before_any_work(dataset, tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.raises(SystemExit) as stop:
+        fit(write_config(tmp_path / "c.yaml"), dataset, blocker)
+    assert stop.value.code == 2
+    out = capsys.readouterr()
+    assert "run_dir " + str(blocker) + ": exists and is not a folder" in out.err and "run folder" not in out.out
+    assert blocker.read_text() == "not a folder"
