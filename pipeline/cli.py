@@ -219,7 +219,10 @@ def run_verify(args: argparse.Namespace) -> int:
         verification = verify_dataset(args.dataset)
     except ValueError as e:
         fail(str(e))
-    print("\n".join(verification.lines(args.allow_partial)))
+    head, *findings = verification.lines(args.allow_partial)
+    print(head)
+    if findings:  # what is wrong goes where errors go, the verdict stays on stdout for scripts
+        print("\n".join(findings), file=sys.stderr)
     if not verification.report.ok:
         return VERIFY_DAMAGED
     return VERIFY_OK if verification.complete or args.allow_partial else VERIFY_INCOMPLETE

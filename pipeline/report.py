@@ -17,6 +17,8 @@ from storage.verification import plural
 
 
 def _check_is_dataset(dataset: str | Path) -> None:
+    if not Path(dataset).exists():
+        raise ValueError(f"{dataset}: does not exist")
     if not (Path(dataset) / MANIFEST_NAME).is_file():
         raise ValueError(f"{dataset}: no {MANIFEST_NAME}, not a dataset folder")
 

@@ -170,7 +170,9 @@ def test_verify_reports_a_damaged_shard(small_dataset, tmp_path, capsys):
     copy, shard = damaged_copy(small_dataset, tmp_path)
     capsys.readouterr()
     assert run_main(["verify", str(copy)]) == 1
-    assert shard in capsys.readouterr().out
+    out = capsys.readouterr()
+    assert out.out.startswith(f"{copy}: ") and out.out.count("\n") == 1  # the verdict
+    assert shard in out.err and out.err.startswith("error: ")  # what is wrong, where errors go
 
 
 def test_a_rerun_makes_a_damaged_finished_shard_again(small_dataset, tmp_path, local_ray, capsys):

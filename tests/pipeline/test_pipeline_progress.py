@@ -72,9 +72,12 @@ def test_inspect_and_verify_refuse_a_folder_without_a_dataset(tmp_path, capsys, 
     assert run_main([command, str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"error: {tmp_path}: no manifest.json, not a dataset folder"
+    assert run_main([command, str(tmp_path / "absent")]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {tmp_path / 'absent'}: does not exist"
 
 
 def test_verify_calls_an_unreadable_manifest_damaged(tmp_path, capsys):
     (tmp_path / "manifest.json").write_text("{")
     assert run_main(["verify", str(tmp_path)]) == 1
-    assert capsys.readouterr().out.startswith(f"{tmp_path}: 1 error (0 shards, 0 samples)\nerror: ")
+    out = capsys.readouterr()
+    assert out.out == f"{tmp_path}: 1 error (0 shards, 0 samples)\n" and out.err.startswith("error: ")
