@@ -22,6 +22,10 @@ from evaluation.summary import SUCCESS_METRIC, variant_label
 RATIO_METRICS = (("soc_ratio_expert", "our expert"), ("soc_ratio_lacam", "published LaCAM"))
 
 
+# What the variant names in a legend mean (evaluation.summary.variant_label).
+VARIANT_KEY = ("R: communication rounds; p: message failure probability; k: neighbours heard; "
+               "argmax / sample: how actions are chosen; +shield: the CS-PIBT collision shield")
+
 def _colour(variant_index: int) -> str:
     """A variant's colour (tab10 by its position among the suite's variants), the same in
     every figure."""
@@ -63,6 +67,7 @@ def success_rate_plot(
     axes.set_ylim(-0.02, 1.02)
     axes.grid(alpha=0.3)
     axes.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    figure.text(0.01, 0.005, VARIANT_KEY, fontsize=6, color="dimgrey", va="bottom")
     return _save(figure, path)
 
 
@@ -107,8 +112,17 @@ def soc_ratio_plot(rows: Sequence[dict[str, Any]], suite: str, path: Path) -> Pa
         if labelled:
             axes.legend(fontsize=7, loc="best")
         else:
-            axes.text(0.5, 0.5, "no instance solved by both", ha="center", va="center", transform=axes.transAxes)
+            axes.text(0.5, 0.5, no_ratio_reason(rows, metric), ha="center", va="center", transform=axes.transAxes)
     if not drawn:
         return None
     figure.suptitle(f"{suite}: SoC ratio on instances both solved")
+    figure.text(0.01, 0.005, VARIANT_KEY, fontsize=6, color="dimgrey", va="bottom")
     return _save(figure, path)
+
+
+def no_ratio_reason(rows: Sequence[dict[str, Any]], metric: str) -> str:
+    """Why a SoC-ratio panel has no box: the reference expert never played (`--reference none`),
+    or no instance was solved by both."""
+    if metric == "soc_ratio_expert" and not any(r["policy"] == "expert" or r.get(metric) is not None for r in rows):
+        return "the expert reference did not run (--reference none)"
+    return "no instance solved by both"

@@ -63,3 +63,13 @@ def test_summary_intervals_stay_inside_the_metrics_bounds() -> None:
     low, high = entry["SoC"]["ci95"]
     assert 20 <= low <= entry["SoC"]["mean"] <= high <= 1000
     assert summarize(rows) == [entry]  # seeded: the same rows, the same intervals
+
+
+def test_an_empty_ratio_panel_says_why():
+    from evaluation.plots import no_ratio_reason
+
+    model = {"policy": "model", "soc_ratio_expert": None}
+    assert no_ratio_reason([model], "soc_ratio_expert") == "the expert reference did not run (--reference none)"
+    assert no_ratio_reason([model, {"policy": "expert", "soc_ratio_expert": None}], "soc_ratio_expert") \
+        == "no instance solved by both"
+    assert no_ratio_reason([model], "soc_ratio_lacam") == "no instance solved by both"
