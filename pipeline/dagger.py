@@ -400,7 +400,8 @@ class Loop:
         resolved = fit_config(self.plan, k, data, init_from)
         pinned = self._pinned(f"round_{k}/fit", resolved)  # with this run's threads
         config = load_config(None, mapping={**pinned, "trainer": {**pinned["trainer"], "threads": resolved["trainer"]["threads"]}})
-        fit = plan_fit(config, "auto")
+        fit = dataclasses.replace(plan_fit(config, "auto"),
+                                  continue_hint="the same pipeline dagger command (the loop resumes this fit)")
         done = finished_run(fit) if fit.target.resume_from is None else None
         if done is None:
             print(f"[dagger] training {fit.target.version_dir}" +

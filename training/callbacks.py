@@ -159,9 +159,11 @@ class ConsoleProgress(_OnOptimizerStep):
     closing summary: where the run stopped, the last train and validation figures, the
     checkpoint, and how to continue a run that was stopped early."""
 
-    def __init__(self, last_checkpoint: Path, train_rows: int) -> None:
+    def __init__(self, last_checkpoint: Path, train_rows: int,
+                 continue_hint: str = "the same command with --resume auto") -> None:
         self.last_checkpoint = last_checkpoint
         self.train_rows = train_rows  # agent rows of the training split, for the start line
+        self.continue_hint = continue_hint
         self._bar: tqdm | None = None
         self._started = 0.0
         self._first_step = 0
@@ -213,5 +215,5 @@ class ConsoleProgress(_OnOptimizerStep):
             lines.append("  " + ", ".join(figures))
         lines.append(f"  checkpoint: {self.last_checkpoint}")
         if not done:
-            lines.append("  continue: the same command with --resume auto (it picks this unfinished run)")
+            lines.append(f"  continue: {self.continue_hint}")
         return "\n".join(lines)

@@ -47,6 +47,9 @@ class FitPlan:
     metadata: dict[str, Any]
     train_rows: int = 0  # agent rows of the training split(s)
     val_rows: int = 0
+    # How a user continues a run stopped early (the console's last line): a command that runs
+    # fits of its own (pipeline dagger) names itself instead.
+    continue_hint: str = "the same command with --resume auto (it picks this unfinished run)"
 
 
 def plan_fit(config: dict[str, Any], resume: str | None) -> FitPlan:
@@ -135,7 +138,7 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
                         enable_version_counter=False),  # LastCheckpoint writes last.ckpt too: overwrite, no last-v1
         LastCheckpoint(target.last_checkpoint),
         Throughput(),
-        ConsoleProgress(target.last_checkpoint, plan.train_rows),
+        ConsoleProgress(target.last_checkpoint, plan.train_rows, plan.continue_hint),
     ]
     closed_loop = config["closed_loop"]
     if closed_loop["every_n_steps"]:

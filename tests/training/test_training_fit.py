@@ -262,3 +262,17 @@ def test_a_run_dir_that_is_a_file_is_refused_before_any_work(dataset, tmp_path, 
     out = capsys.readouterr()
     assert "run_dir " + str(blocker) + ": exists and is not a folder" in out.err and "run folder" not in out.out
     assert blocker.read_text() == "not a folder"
+
+
+def test_a_stopped_run_names_how_to_continue_it(tmp_path):
+    from types import SimpleNamespace
+
+    from training.callbacks import ConsoleProgress
+
+    stopped = SimpleNamespace(global_step=3, max_steps=10, callback_metrics={})
+    plain = ConsoleProgress(tmp_path / "last.ckpt", 0).summary(stopped)
+    assert "continue: the same command with --resume auto" in plain
+    loop = ConsoleProgress(tmp_path / "last.ckpt", 0, "the same pipeline dagger command").summary(stopped)
+    assert loop.endswith("continue: the same pipeline dagger command")
+    assert "continue" not in ConsoleProgress(tmp_path / "last.ckpt", 0).summary(
+        SimpleNamespace(global_step=10, max_steps=10, callback_metrics={}))
