@@ -112,12 +112,23 @@ def finished_run(plan: FitPlan) -> Path | None:
     return None
 
 
+# The settings that shape the learning-rate curve: a resume may change them (e.g. --max-steps,
+# which decay_steps follows by default), but not silently.
+SCHEDULE = ("lr", "min_lr", "warmup_steps", "decay_steps")
+
+
 def _check_checkpoint(path: str | Path, metadata: dict[str, Any], keys: tuple[str, ...], what: str) -> None:
     try:
         saved = read_checkpoint(path).get(CHECKPOINT_KEY)
         check_compatible(saved, metadata, f"{what} {path}", keys)
     except (IncompatibleCheckpoint, FileNotFoundError) as error:
         raise FitError(str(error)) from None
+    if what == "checkpoint":
+        then, now = saved["config"]["optim"], metadata["config"]["optim"]
+        changed = [f"optim.{key} {then.get(key)} -> {now[key]}" for key in SCHEDULE if then.get(key) != now[key]]
+        if changed:
+            print(f"warning: resuming with another learning-rate schedule ({', '.join(changed)}): the run "
+                  "continues on the new curve from its step", file=sys.stderr)
 
 
 def closed_loop_instances(settings: dict[str, Any]) -> list[Any]:

@@ -92,3 +92,14 @@ def test_the_choice_is_printed(runs, capsys):
     first_line = capsys.readouterr().out.splitlines()[0]
     assert first_line.startswith(f"run folder: {run_dir / 'tiny' / 'version_1'} (new run; --resume auto: ")
     assert "version_0 finished (step 2 of 2)" in first_line
+
+
+def test_a_resume_that_changes_the_schedule_says_so(runs, capsys):
+    config, data, run_dir = runs
+    last = run_dir / "tiny" / "version_0" / "checkpoints" / "last.ckpt"
+    settings = load_config(config, [], {"data": str(data), "run_dir": str(run_dir), "max_steps": 4})
+    capsys.readouterr()
+    plan_fit(settings, str(last))  # decay_steps follows max_steps: 2 -> 4
+    assert "warning: resuming with another learning-rate schedule (optim.decay_steps 2 -> 4)" in capsys.readouterr().err
+    plan_fit(load_config(config, [], {"data": str(data), "run_dir": str(run_dir)}), str(last))
+    assert "warning" not in capsys.readouterr().err
