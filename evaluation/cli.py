@@ -503,7 +503,7 @@ def _write_outputs(settings: Settings, played: Sequence[tuple[Job, dict[str, Any
     atomic_write_text(out / EPISODES_FILE, "".join(json.dumps(r) + "\n" for r in [*rows, *others]))
     summary = summarize(rows)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    written = [out / EPISODES_FILE, out / "summary.json"]
+    written = [out / EPISODES_FILE, out / RUN_FILE, out / "summary.json"]
     if settings.plots:
         from evaluation.plots import soc_ratio_plot, success_rate_plot  # matplotlib: not for --help
 
