@@ -10,17 +10,7 @@ from hypothesis import strategies as st
 
 from training.config import ModelConfig
 from training.model import LCMAPF
-from training_synthetic import PAD, collate_samples, random_sample, tiny_model_config
-
-
-def tiny_model(seed: int = 0, **changes) -> LCMAPF:
-    torch.manual_seed(seed)
-    return LCMAPF(tiny_model_config(**changes)).eval()
-
-
-def random_batch(seed: int, agents: list[int]) -> dict[str, torch.Tensor]:
-    rng = np.random.default_rng(seed)
-    return collate_samples([random_sample(rng, n) for n in agents])
+from training_synthetic import PAD, collate_samples, random_batch, random_sample, tiny_model
 
 
 def test_paper_configuration_has_3_24_million_parameters():

@@ -18,19 +18,9 @@ from training.module import AUTHORS_2D, future_action_loss, parameter_groups
 from training.policy import model_from_checkpoint
 from training.support import checkpoint_file
 from training.versions import CHECKPOINT_KEY, MODEL_VERSION, read_checkpoint, upgrade_metadata
-from training_synthetic import PAD, collate_samples, random_sample, tiny_model_config
+from training_synthetic import PAD, random_batch, tiny_model, tiny_model_config
 
 GOLDEN = Path(__file__).parent / "data" / "pretrained_logits.npz"
-
-
-def tiny_model(seed: int = 0, **changes) -> LCMAPF:
-    torch.manual_seed(seed)
-    return LCMAPF(tiny_model_config(**changes)).eval()
-
-
-def random_batch(seed: int, agents: list[int]) -> dict[str, torch.Tensor]:
-    rng = np.random.default_rng(seed)
-    return collate_samples([random_sample(rng, n) for n in agents])
 
 
 def test_the_shipped_policy_computes_the_same_logits_to_the_bit():

@@ -23,6 +23,20 @@ def tiny_model_config(**changes) -> ModelConfig:
     return ModelConfig(**values)
 
 
+def tiny_model(seed: int = 0, **changes):
+    """A tiny LCMAPF in eval mode, its weights drawn from `seed`."""
+    from training.model import LCMAPF
+
+    torch.manual_seed(seed)
+    return LCMAPF(tiny_model_config(**changes)).eval()
+
+
+def random_batch(seed: int, agents: list[int]) -> dict[str, torch.Tensor]:
+    """A collated batch of random samples with these agent counts."""
+    rng = np.random.default_rng(seed)
+    return collate_samples([random_sample(rng, n) for n in agents])
+
+
 def random_sample(rng: np.random.Generator, agents: int) -> tuple[np.ndarray, np.ndarray]:
     """One timestep of `agents` agents: tokens uint8 [n, 256] and LOCAL adjacency int16 [n, 13].
 
