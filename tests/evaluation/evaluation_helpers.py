@@ -14,6 +14,26 @@ def make_instance(grid: Any, starts: Any, goals: Any, max_episode_steps: int = 6
                          max_episode_steps=max_episode_steps, suite="test", scenario=name, map_name=name)
 
 
+class ScriptedPolicy:
+    """Plays fixed joint actions and records the history it was shown."""
+
+    name = "scripted"
+
+    def __init__(self, actions: list[list[int]]) -> None:
+        self.actions = actions
+        self.seen: list[np.ndarray] = []
+
+    def reset(self, instance, seed: int) -> None:
+        self.seen = []
+
+    def act(self, positions: np.ndarray, history: np.ndarray) -> np.ndarray:
+        self.seen.append(history.copy())
+        return np.array(self.actions[len(self.seen) - 1])
+
+    def episode_info(self) -> dict:
+        return {"scripted": True}
+
+
 def evaluate_main(argv: list[str]) -> int:
     """`training evaluate ARGV` in this process."""
     from training.cli import main

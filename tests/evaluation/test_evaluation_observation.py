@@ -10,29 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evaluation_helpers import evaluate_main, make_instance
+from evaluation_helpers import ScriptedPolicy, evaluate_main, make_instance
 from evaluation.episode import run_episode
 from tokenizer.history import NOT_YET
-
-
-class ScriptedPolicy:
-    """Plays fixed joint actions and records the history it was shown."""
-
-    name = "scripted"
-
-    def __init__(self, actions: list[list[int]]) -> None:
-        self.actions = actions
-        self.seen: list[np.ndarray] = []
-
-    def reset(self, instance, seed: int) -> None:
-        self.seen = []
-
-    def act(self, positions: np.ndarray, history: np.ndarray) -> np.ndarray:
-        self.seen.append(history.copy())
-        return np.array(self.actions[len(self.seen) - 1])
-
-    def episode_info(self) -> dict:
-        return {}
 
 
 @pytest.mark.parametrize("history, recorded", [("executed", [4, 0, 0]), ("intended", [4, 1, 2])])

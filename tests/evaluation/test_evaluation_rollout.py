@@ -8,33 +8,13 @@ import numpy as np
 import pytest
 
 import mapf
-from evaluation_helpers import make_instance
+from evaluation_helpers import ScriptedPolicy, make_instance
 from evaluation.baselines import load_published, REFERENCE_ALGORITHM
 from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolicy
 from evaluation.episode import run_episode
 from tokenizer.history import NOT_YET
 from evaluation.suites import load_suite
 
-
-
-class ScriptedPolicy:
-    """Plays fixed joint actions and records the history it was shown."""
-
-    name = "scripted"
-
-    def __init__(self, actions: list[list[int]]) -> None:
-        self.actions = actions
-        self.seen: list[np.ndarray] = []
-
-    def reset(self, instance, seed: int) -> None:
-        self.seen = []
-
-    def act(self, positions: np.ndarray, history: np.ndarray) -> np.ndarray:
-        self.seen.append(history.copy())
-        return np.array(self.actions[len(self.seen) - 1])
-
-    def episode_info(self) -> dict:
-        return {"scripted": True}
 
 
 def test_hand_made_episode_metrics() -> None:

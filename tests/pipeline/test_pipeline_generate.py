@@ -197,16 +197,23 @@ def _samples(dataset: Path, fmt: str) -> list[bytes]:
     return sorted(samples)
 
 
+def _generate_both_schemas(tmp_path, args: list[str]) -> dict[int, Path]:
+    """The same command with --schema 1 and --schema 2 into tmp_path/v1 and v2, each verified."""
+    outs = {}
+    for schema in (1, 2):
+        outs[schema] = tmp_path / f"v{schema}"
+        with redirect_stdout(io.StringIO()):
+            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(outs[schema])]) == 0
+            assert run_main(["verify", str(outs[schema])]) == 0
+    return outs
+
+
 def test_schema_2_generates_verifies_and_reads_as_schema_1(tmp_path, local_ray):
     """The same command with --schema 1 and --schema 2: plans stored, the same samples read."""
     args = ["--maps", "mazes,random", "--mix", "0.5,0.5", "--instances", "4", "--shard-instances", "2",
             "--max-wait-fraction", "0.2", *COMMON]
     samples = {}
-    for schema in (1, 2):
-        out = tmp_path / f"v{schema}"
-        with redirect_stdout(io.StringIO()):
-            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(out)]) == 0
-            assert run_main(["verify", str(out)]) == 0
+    for schema, out in _generate_both_schemas(tmp_path, args).items():
         manifest = storage.Manifest.load(out)
         assert manifest.schema_version == manifest.config["schema_version"] == schema
         assert {entry["schema_version"] for entry in manifest.shards} == {schema}
@@ -225,11 +232,7 @@ def test_the_authors_neighbour_rule_is_recorded_and_makes_the_tokens(tmp_path, l
 
     args = ["--maps", "mazes", "--instances", "2", "--shard-instances", "2", *COMMON, "--set", "neighbours=manhattan"]
     samples = {}
-    for schema in (1, 2):
-        out = tmp_path / f"v{schema}"
-        with redirect_stdout(io.StringIO()):
-            assert run_main(["generate", *args, "--schema", str(schema), "--out", str(out)]) == 0
-            assert run_main(["verify", str(out)]) == 0
+    for schema, out in _generate_both_schemas(tmp_path, args).items():
         manifest = storage.Manifest.load(out)
         assert manifest.neighbours == manifest.config["neighbours"] == "manhattan"
         assert {entry["attrs"]["neighbours"] for entry in manifest.shards} == {"manhattan"}
