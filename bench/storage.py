@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
 import storage  # noqa: E402
 import storage_rows  # noqa: E402
+from storage.schema import array_sha256  # noqa: E402
 from storage.shards import ZarrShard  # noqa: E402
 
 AGENTS = (16, 32, 48, 64)
@@ -176,8 +177,10 @@ def v2_cost_split(manifest: storage.Manifest, rows_per_cpu_s: float) -> dict:
     """CPU microseconds per agent row of a v2 epoch, in parts timed alone over every shard:
     opening the shard and decoding its arrays (zarr), regenerating the tokens of all its
     samples (a fresh tokenizer context per instance, as a read makes them), and the rest of
-    the read (the stream's windows and shuffling, collation) as what is left of the whole."""
-    zarr_s = tokens_s = 0.0
+    the read (the stream's windows and shuffling, collation) as what is left of the whole. Of
+    zarr's part, the checksums a read checks (every stored array against the manifest) are timed
+    again on their own."""
+    zarr_s = tokens_s = checksum_s = 0.0
     rows = 0
     for entry in manifest.shards:
         start = time.process_time()
@@ -185,10 +188,15 @@ def v2_cost_split(manifest: storage.Manifest, rows_per_cpu_s: float) -> dict:
         table = shard.plans
         opened = time.process_time()
         table.tokens(shard.sample_instance, shard.sample_t)
-        zarr_s, tokens_s = zarr_s + opened - start, tokens_s + time.process_time() - opened
+        tokenized = time.process_time()
+        for array in (shard.action, shard.sample_ptr, shard.sample_instance, shard.sample_t, *table.arrays.values()):
+            array_sha256(array)
+        zarr_s, tokens_s = zarr_s + opened - start, tokens_s + tokenized - opened
+        checksum_s += time.process_time() - tokenized
         rows += shard.num_agent_rows
     total_us = 1e6 / rows_per_cpu_s
-    return {"zarr_us_per_row": 1e6 * zarr_s / rows, "tokens_us_per_row": 1e6 * tokens_s / rows,
+    return {"zarr_us_per_row": 1e6 * zarr_s / rows, "checksum_us_per_row": 1e6 * checksum_s / rows,
+            "tokens_us_per_row": 1e6 * tokens_s / rows,
             "rest_us_per_row": total_us - 1e6 * (zarr_s + tokens_s) / rows,
             "samples_per_instance": sum(e["samples"] for e in manifest.shards)
             / sum(e["instances"] for e in manifest.shards)}
@@ -263,8 +271,8 @@ def main() -> None:
         split = [row for row in datasets if row["schema"] == 2]
         if split:
             print_table("where a schema v2 row's CPU goes (microseconds per agent row)", split,
-                        ["dataset", "samples_per_instance", "zarr_us_per_row", "tokens_us_per_row",
-                         "rest_us_per_row"])
+                        ["dataset", "samples_per_instance", "zarr_us_per_row", "checksum_us_per_row",
+                         "tokens_us_per_row", "rest_us_per_row"])
     verdicts = targets(writes, reads, datasets)
     print_table("against issue 16's targets", verdicts, ["what", "measured", "target", "verdict"])
     out = benchlib.write_results("storage", {

@@ -451,9 +451,18 @@ class StreamLoader(DataLoader):
         self.stream.tracked_by_loader = True
         self.stream.pin_world()
         self.stream._check_layout(self.stream.world()[1], max(1, self.num_workers))
-        for packed, cursor in super().__iter__():
-            self.stream.advance(cursor, max(1, self.num_workers))
-            yield unpack_batch(*packed)
+        batches = super().__iter__()
+        try:
+            for packed, cursor in batches:
+                self.stream.advance(cursor, max(1, self.num_workers))
+                yield unpack_batch(*packed)
+        finally:
+            # However the iteration ends (a worker's error, or the trainer stopping early), the
+            # workers are told to stop now: they ignore SIGTERM (training.data), so leaving them
+            # to the interpreter's exit, which can only terminate them, would wait for ever.
+            shutdown = getattr(batches, "_shutdown_workers", None)
+            if shutdown is not None:
+                shutdown()
 
     def rank_state_dict(self) -> dict:
         """This rank's position (what state_dict() gathers)."""

@@ -137,6 +137,7 @@ class ZarrShard:
         if len(self.sample_ptr) != self.num_samples + 1 or self.sample_ptr[-1] != self.num_agent_rows:
             raise ShardError(f"{self.where}: sample_ptr does not cover the {self.num_agent_rows} rows")
         self.instances = schema.instance_rows(self.attrs.get(schema.INSTANCES_KEY), self.where)
+        self._sha256 = entry.get("sha256", {})  # of every stored array: checked as v2's are read whole
         self._plans = None
         self.action: np.ndarray | None = None  # v2: every label, loaded with the plans
         if self.schema_version == schema.PLANS_VERSION:
@@ -156,12 +157,25 @@ class ZarrShard:
 
             # every label (1 byte a row) with the plans: a block read decodes nothing
             self.action, *plan_arrays = self._read_whole("action", *schema.PLAN_ARRAYS)
+            self._check_sha256({"action": self.action, **dict(zip(schema.PLAN_ARRAYS, plan_arrays)),
+                                "sample_ptr": self.sample_ptr, "sample_instance": self.sample_instance,
+                                "sample_t": self.sample_t})
+            if schema.instances_sha256(self.instances) != self._sha256.get(schema.INSTANCES_KEY):
+                raise ShardError(f"{self.where}: instance table: SHA-256 differs from the manifest's")
             try:
                 self._plans = plans.PlanTable(dict(zip(schema.PLAN_ARRAYS, plan_arrays)), self.instances, self.where,
                                               plans.neighbour_rule(self.attrs, self.where))
             except StorageError as error:  # ShardErrors too: re-raised alike
                 raise ShardError(str(error)) from None
         return self._plans
+
+    def _check_sha256(self, arrays: dict[str, np.ndarray]) -> None:
+        """ShardError naming the first array whose bytes are not those the manifest recorded: a
+        v2 shard is read whole, so its checksums cost one hash of ~3 bytes a row (a shard damaged
+        after `pipeline verify` passed stops training instead of feeding it)."""
+        for name, array in arrays.items():
+            if schema.array_sha256(array) != self._sha256.get(name):
+                raise ShardError(f"{self.where}: {name}: SHA-256 differs from the manifest's: the shard is damaged")
 
     def _read_whole(self, *names: str) -> list[np.ndarray]:
         """These arrays, whole, read in one gathered zarr call."""

@@ -46,8 +46,19 @@ def run_fit(args: argparse.Namespace) -> int:
               + (f": {target.reason})" if target.reason else ")"))
     else:
         print(f"run folder: {target.version_dir} (new run" + (f"; --resume auto: {target.reason})" if target.reason else ")"))
+    from storage import ShardError
+
     try:
         train(plan)
+    except ShardError as error:
+        # A shard damaged after it was written (its checksum, checked as it is read): stop rather
+        # than train on it. In a loader worker torch re-raises it with the worker's traceback
+        # before the message, so the message is the last line.
+        message = str(error).strip().splitlines()[-1].split("ShardError: ", 1)[-1]
+        print(f"error: {message}; training stopped, the checkpoints written before are "
+              "whole: repair or regenerate the shard (a re-run of its `pipeline generate` command remakes it), "
+              "then run the same command with --resume auto", file=sys.stderr)
+        return EXIT_FAILED
     except OSError as error:
         if error.errno not in (errno.ENOSPC, errno.EDQUOT):
             raise
