@@ -91,7 +91,7 @@ def test_episodes_are_deterministic(trained, crowded, undisturbed) -> None:
 class GreedyOracle:
     """A stand-in for `training.Policy` whose probabilities put all mass on the greedy move."""
 
-    def episode(self, grid, goals, distances=None):
+    def episode(self, grid, goals, distances=None, neighbours=None):
         oracle = GreedyPolicy()
         oracle.reset(make_instance(grid, goals, goals), seed=0)
 
