@@ -267,7 +267,7 @@ def resolve_settings(args: argparse.Namespace, model: ModelSupport | None = None
     if s["address"]:
         check_address(s["address"])  # before any episode: ray.init would retry for minutes
     out = Path(s["out"])
-    problem = output_folder_problem(out, "--out", RUN_FILE)  # never into an unrelated folder
+    problem = output_folder_problem(out, "--out", (RUN_FILE, EPISODES_FILE))  # never into an unrelated folder
     if problem:
         raise EvaluationInputError(problem)
     settings = Settings(

@@ -61,17 +61,19 @@ def package_version() -> str:
         return "unknown"
 
 
-def output_folder_problem(path: str | os.PathLike, flag: str, marker: str | None = None) -> str | None:
+def output_folder_problem(path: str | os.PathLike, flag: str, markers: str | tuple[str, ...] = ()) -> str | None:
     """Why a command may not write its output into `path` (None: it may), one line naming `flag`:
-    it must be a folder, or creatable, and writable; with `marker` (the file a run of the same
-    command leaves there, e.g. a manifest) an existing folder must be empty or hold that file, so
-    that a run never writes into an unrelated folder."""
+    it must be a folder, or creatable, and writable; with `markers` (the files a run of the same
+    command leaves there, e.g. a manifest) an existing folder must be empty or hold one of them,
+    so that a run never writes into an unrelated folder."""
     path = Path(path)
+    markers = (markers,) if isinstance(markers, str) else markers
     if path.exists():
         if not path.is_dir():
             return f"{flag} {path}: exists and is not a folder"
-        if marker is not None and not (path / marker).exists() and any(path.iterdir()):
-            return f"{flag} {path}: folder is not empty and holds no {marker} of an earlier run; choose a new or empty folder"
+        if markers and not any((path / marker).exists() for marker in markers) and any(path.iterdir()):
+            return (f"{flag} {path}: folder is not empty and holds no {' or '.join(markers)} of an earlier run; "
+                    "choose a new or empty folder")
         folder = path
     else:
         folder = path.absolute().parent

@@ -78,7 +78,7 @@ def test_an_unrelated_out_folder_is_refused(capsys, benchmark_dir: Path, tmp_pat
     mine.mkdir()
     (mine / "summary.json").write_text("my own numbers")
     _fails(capsys, ["--policy", "greedy", "--benchmark", str(benchmark_dir), "--suite", "puzzles", "--out", str(mine)],
-           "folder is not empty and holds no run.json of an earlier run")
+           "folder is not empty and holds no run.json or episodes.jsonl of an earlier run")
     assert (mine / "summary.json").read_text() == "my own numbers"
     blocker = tmp_path / "a-file"
     blocker.write_text("x")

@@ -142,6 +142,7 @@ def test_outputs_of_earlier_runs_that_this_run_does_not_make_are_removed(benchma
     stale = [out / "plots" / "success_rate_mazes.png", out / "episode_mazes_x_8.gif"]  # an earlier --suite mazes
     for path in stale:
         path.write_bytes(b"old")
+    (out / "run.json").write_text("{}")  # what that earlier evaluation left beside them
     flags = ("--policy", "random", "--reference", "none", "--max-instances", "2")
     assert main(["--benchmark", str(benchmark_dir), "--out", str(out), "--suite", "puzzles", "--agents", "2",
                  *flags]) == 0
