@@ -68,19 +68,16 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a loop setting for every budget (repeatable), e.g. rounds=2")
     parser.add_argument("--out", type=Path, default=Path("runs/bench/expert-budget"))
-    parser.add_argument("--workers", type=int, default=2, help="Ray CPUs of the loops, and episode workers")
     parser.add_argument("--threads", type=int, default=None, help="torch threads of every fit")
-    parser.add_argument("--agents", default="16,24", help="held-out agent counts (default 16,24)")
-    parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
-    parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
+    held_out.add_episode_arguments(parser, "16,24")
     args = parser.parse_args()
     try:
         budgets = [int(b) for b in args.budgets.split(",") if b]
-        agent_counts = [int(a) for a in args.agents.split(",") if a]
     except ValueError:
-        parser.error("--budgets and --agents are comma lists of integers")
-    if not budgets or min(budgets) < 1 or not agent_counts or min(agent_counts) < 1 or args.instances < 1:
-        parser.error("budgets, agent counts and instances must be positive")
+        parser.error("--budgets is a comma list of integers")
+    if not budgets or min(budgets) < 1:
+        parser.error("budgets must be positive")
+    agent_counts = held_out.agent_counts(parser, args)
     flags = {"workers": args.workers, "threads": args.threads}
     try:  # every loop's settings checked before any work
         plans = {b: loop_plan(args.config, args.overrides, b, args.out, flags) for b in budgets}

@@ -23,6 +23,26 @@ from evaluation.variants import PolicySpec, should_compile
 MAP_TYPES = ("random", "mazes")
 
 
+def add_episode_arguments(parser: argparse.ArgumentParser, agents: str) -> None:
+    """The held-out episodes' flags of every script that scores on them (`agents`: the default
+    comma list); `agent_counts` reads them back."""
+    parser.add_argument("--agents", default=agents, help=f"held-out agent counts, comma list (default {agents})")
+    parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
+    parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
+    parser.add_argument("--workers", type=int, default=2, help="episode workers (and Ray CPUs of any loop run)")
+
+
+def agent_counts(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[int]:
+    """--agents as positive integers, with --instances positive; else the usage error (exit 2)."""
+    try:
+        counts = [int(a) for a in args.agents.split(",") if a]
+    except ValueError:
+        parser.error("--agents is a comma list of integers")
+    if not counts or min(counts) < 1 or args.instances < 1:
+        parser.error("agent counts and instances must be positive")
+    return counts
+
+
 def score(variants: dict[str, dict], agent_counts: list[int], instances: int, seed: int,
           workers: int) -> tuple[list[dict], float]:
     """`variants`: label -> PolicySpec fields (kind "model", checkpoint, sample, ...). Every
@@ -77,26 +97,19 @@ def print_rows(rows: list[dict], heading: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description="Checkpoints compared on the same held-out episodes.")
     parser.add_argument("--checkpoints", required=True, help="comma list of .ckpt files (or pretrained)")
-    parser.add_argument("--agents", default="24,40", help="comma list of agent counts (default 24,40)")
-    parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
-    parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
-    parser.add_argument("--workers", type=int, default=2)
+    add_episode_arguments(parser, "24,40")
     args = parser.parse_args()
     import benchlib
     from training.support import checkpoint_file
 
-    try:
-        agent_counts = [int(a) for a in args.agents.split(",") if a]
-    except ValueError:
-        parser.error("--agents is a comma list of integers")
+    counts = agent_counts(parser, args)
     checkpoints = [checkpoint_file(c).resolve() for c in args.checkpoints.split(",") if c]
     missing = [str(c) for c in checkpoints if not c.is_file()]
-    if missing or not checkpoints or not agent_counts or min(agent_counts) < 1 or args.instances < 1:
-        parser.error(f"checkpoints not found: {', '.join(missing)}" if missing
-                     else "give checkpoints, positive agent counts and instances")
+    if missing or not checkpoints:
+        parser.error(f"checkpoints not found: {', '.join(missing)}" if missing else "give checkpoints")
     labels = [f"{i}: {c.parent.name}/{c.name}" for i, c in enumerate(checkpoints)]
     variants = {label: {"checkpoint": str(c), "sample": True} for label, c in zip(labels, checkpoints)}
-    rows, wall = score(variants, agent_counts, args.instances, args.seed, args.workers)
+    rows, wall = score(variants, counts, args.instances, args.seed, args.workers)
     info = benchlib.machine()
     print(f"machine: {benchlib.machine_text(info)}, {info['date']}, commit {benchlib.commit()}, "
           f"load average {info['load_average_1min']:.1f}; {len(rows) * 2 * args.instances} episodes in {wall:.0f} s")

@@ -63,23 +63,15 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a loop setting for every loop (repeatable), e.g. rounds=2")
     parser.add_argument("--out", type=Path, help="default runs/bench/<study>-study")
-    parser.add_argument("--workers", type=int, default=2, help="Ray CPUs of the loops, and episode workers")
     parser.add_argument("--threads", type=int, default=None, help="torch threads of every fit")
-    parser.add_argument("--agents", default="16,24,32", help="held-out agent counts (default 16,24,32)")
-    parser.add_argument("--instances", type=int, default=32, help="per map type and agent count (default 32)")
-    parser.add_argument("--seed", type=int, default=101, help="held-out seed (default 101)")
+    held_out.add_episode_arguments(parser, "16,24,32")
     args = parser.parse_args()
     study = STUDIES[args.study]
     names = args.variants.split(",") if args.variants else list(study)
     unknown = [name for name in names if name not in study]
     if unknown or not names:
         parser.error(f"--variants: {', '.join(unknown) or 'none given'}; the {args.study} study has {', '.join(study)}")
-    try:
-        agent_counts = [int(a) for a in args.agents.split(",") if a]
-    except ValueError:
-        parser.error("--agents is a comma list of integers")
-    if not agent_counts or min(agent_counts) < 1 or args.instances < 1:
-        parser.error("agent counts and instances must be positive")
+    agent_counts = held_out.agent_counts(parser, args)
     out = args.out or Path("runs/bench") / f"{args.study}-study"
     flags = {"workers": args.workers, "threads": args.threads}
     runs = {}

@@ -1,4 +1,4 @@
-"""Fixtures of the whole suite: the packaged POGEMA benchmark written out in pogema-benchmark's
+"""Fixtures of the whole suite: a small training dataset, a local Ray, and the packaged POGEMA benchmark written out in pogema-benchmark's
 own layout and file shapes, for the tests of the readers of that layout (so they need no folder
 outside the repository)."""
 
@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -47,6 +48,18 @@ def _scenario_file(suite: mapf.PogemaSuite) -> str:
 def pogema_layout_benchmark(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The packaged benchmark as a pogema-benchmark folder (`01-random/`, ... `05-puzzles/`)."""
     return write_pogema_layout(PACKED_BENCHMARK, tmp_path_factory.mktemp("pogema-benchmark"))
+
+
+@pytest.fixture(scope="session")
+def dataset(tmp_path_factory) -> Path:
+    """A small synthetic training dataset folder (tests/training/training_synthetic.write_dataset),
+    made once for the training and fault-injection tests."""
+    sys.path.insert(0, str(Path(__file__).parent / "training"))
+    from training_synthetic import write_dataset
+
+    root = tmp_path_factory.mktemp("dataset")
+    write_dataset(root)
+    return root
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "held_out.py"
 @pytest.mark.parametrize("args, message", [
     (["--checkpoints", "missing.ckpt"], "checkpoints not found"),
     (["--checkpoints", "pretrained", "--agents", "24,x"], "comma list of integers"),
-    (["--checkpoints", "pretrained", "--instances", "0"], "positive agent counts and instances"),
+    (["--checkpoints", "pretrained", "--instances", "0"], "agent counts and instances must be positive"),
 ])
 def test_bad_arguments_exit_2_with_a_message(args, message, tmp_path):
     done = subprocess.run([sys.executable, str(SCRIPT), *args], cwd=tmp_path, capture_output=True, text=True,

@@ -13,16 +13,6 @@ TESTS = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(TESTS / "training"))  # training_synthetic, test_training_fit's helpers
 sys.path.insert(0, str(TESTS / "pipeline"))  # pipeline_helpers
 
-from training_synthetic import write_dataset  # noqa: E402
-
-
-@pytest.fixture(scope="session")
-def dataset(tmp_path_factory) -> Path:
-    """The training tests' small synthetic dataset, made once."""
-    root = tmp_path_factory.mktemp("dataset")
-    write_dataset(root)
-    return root
-
 
 @pytest.fixture(autouse=True)
 def no_fault_in_this_process(monkeypatch):

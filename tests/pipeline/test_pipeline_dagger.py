@@ -43,6 +43,11 @@ def expert_data(tmp_path_factory) -> Path:
     (["--set", "relabel.stuck=9"], "--set relabel.stuck: must be at most 5, got 9"),
     (["--set", "init.checkpoint=/nonexistent.ckpt"], "--set init.checkpoint: /nonexistent.ckpt: no such checkpoint"),
     (["--set", "round.window=2"], "--set round.window: applies to round.mode fine_tune"),
+    # DDG relabelling's (test_pipeline_ddg.py)
+    (["--set", "relabel.mode=dagger"], "--set relabel.mode: unknown relabel mode 'dagger'"),
+    (["--set", "relabel.share=0.25", "--set", "round.mode=fine_tune"], "--set relabel.share: applies to round.mode aggregate"),
+    (["--set", "relabel.share=1.5"], "--set relabel.share: must be in (0, 1), got 1.5"),
+    (["--set", "relabel.window=0"], "--set relabel.window: must be at least 1, got 0"),
 ])
 def test_bad_settings_are_refused_before_any_work(tmp_path, capsys, flags, message):
     out = tmp_path / "loop"

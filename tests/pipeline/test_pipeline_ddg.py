@@ -214,20 +214,6 @@ def test_a_ddg_loop_runs_from_the_embedded_defaults_and_resumes_after_a_kill(tmp
     assert run_main(["verify", str(relabelled)]) == 0
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--set", "relabel.mode=dagger"], "--set relabel.mode: unknown relabel mode 'dagger'"),
-    (["--set", "relabel.share=0.25", "--set", "round.mode=fine_tune"], "--set relabel.share: applies to round.mode aggregate"),
-    (["--set", "relabel.share=1.5"], "--set relabel.share: must be in (0, 1), got 1.5"),
-    (["--set", "relabel.window=0"], "--set relabel.window: must be at least 1, got 0"),
-])
-def test_bad_ddg_settings_are_refused_before_any_work(tmp_path, capsys, flags, message):
-    out = tmp_path / "loop"
-    assert run_main(["dagger", "--out", str(out), *flags]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and message in err, err
-    assert not out.exists()
-
-
 def test_the_embedded_loop_keeps_its_identity_with_the_ddg_settings_at_their_defaults(tmp_path):
     from pipeline import dagger
 

@@ -1,19 +1,7 @@
 """Fixtures for the training tests."""
 
-from pathlib import Path
-
 import pytest
 import torch
-
-from training_synthetic import write_dataset
-
-
-@pytest.fixture(scope="session")
-def dataset(tmp_path_factory) -> Path:
-    """A small synthetic dataset folder (training_synthetic.write_dataset), made once."""
-    root = tmp_path_factory.mktemp("dataset")
-    write_dataset(root)
-    return root
 
 
 @pytest.fixture(autouse=True)
