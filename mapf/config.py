@@ -292,19 +292,21 @@ class Values(Mapping[str, Any]):
 
 
 def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None, overrides: Iterable[str] = (),
-            flags: Mapping[str, tuple[str, Any]] | None = None, mapping: Mapping[str, Any] | None = None) -> Values:
+            flags: Mapping[str, tuple[str, Any]] | None = None, mapping: Mapping[str, Any] | None = None,
+            where: str = "settings") -> Values:
     """The raw values, unchecked: defaults <- file (or a nested `mapping` of the same keys, from
-    code) <- `--set` <- flags (`{key: (flag, value)}`, a value of None meaning "not given").
-    `check` converts them; a command may adjust raw values in between (e.g. one of two
-    alternatives replacing the other)."""
+    code, its values' origins named `where`) <- `--set` <- flags (`{key: (flag, value)}`, a value
+    of None meaning "not given"). `check` converts them; a command may adjust raw values in
+    between (e.g. one of two alternatives replacing the other)."""
     values = {key: setting.default for key, setting in schema.items()}
     origins = {key: f"default {key}" for key in schema}
     given: dict[str, str] = {}
     if path is not None or mapping is not None:
+        source = str(path) if mapping is None else where
         file_values, lines = (read_file(path, schema) if mapping is None else
-                              read_text(yaml.safe_dump(dict(mapping)), "config", schema))
+                              read_text(yaml.safe_dump(dict(mapping)), source, schema))
         for key, value in file_values.items():
-            values[key], origins[key], given[key] = value, f"{path}:{lines[key]}: {key}", "file"
+            values[key], origins[key], given[key] = value, f"{source}:{lines[key]}: {key}", "file"
     for assignment in overrides:
         key, value = parse_override(assignment, schema)
         values[key], origins[key], given[key] = value, f"--set {key}", "set"
@@ -330,12 +332,34 @@ def resolve(schema: Mapping[str, Setting], **sources: Any) -> Values:
 
 
 def dataclass_schema(cls: type, prefix: str = "") -> dict[str, Setting]:
-    """The settings of a dataclass whose fields carry their check in `metadata["check"]`."""
+    """The settings of a dataclass whose fields carry their check in `metadata["check"]`; a field
+    whose default is itself such a dataclass (made with `section`) is a section of dotted keys."""
     schema = {}
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        schema[prefix + f.name] = Setting(default, f.metadata.get("check", any_value))
+        if f.metadata.get("section"):
+            schema.update(dataclass_schema(type(default), f"{prefix}{f.name}."))
+        else:
+            schema[prefix + f.name] = Setting(default, f.metadata.get("check", any_value))
     return schema
+
+
+def section(cls: type) -> Any:
+    """A dataclass field holding a nested settings dataclass: the keys `<field>.<its fields>`."""
+    return dataclasses.field(default_factory=cls, metadata={"section": True})
+
+
+def build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
+    """The (frozen) settings dataclass `cls` from checked values by dotted key (`resolve`'s), its
+    sections built the same way: `settings.relabel.every` for `values["relabel.every"]`."""
+    fields = {}
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("section"):
+            default = f.default_factory()  # type: ignore[misc]
+            fields[f.name] = build(type(default), values, f"{prefix}{f.name}.")
+        else:
+            fields[f.name] = values[prefix + f.name]
+    return cls(**fields)
 
 
 def checked(default: Any, check: Check, **field_options: Any) -> Any:

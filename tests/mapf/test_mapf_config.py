@@ -1,0 +1,48 @@
+"""The settings layer's sections: nested settings dataclasses resolve by dotted key and build
+back into frozen instances; a mapping's origin names where it came from."""
+
+import dataclasses
+from dataclasses import dataclass
+
+import pytest
+
+from mapf.config import ConfigError, build, checked, collect, dataclass_schema, integer, resolve, section
+
+
+@dataclass(frozen=True)
+class Inner:
+    every: int = checked(4, integer(minimum=1))
+    sizes: list = checked([1, 2], lambda v: [int(x) for x in v])
+
+
+@dataclass(frozen=True)
+class Outer:
+    seed: int = checked(0, integer(minimum=0))
+    relabel: Inner = section(Inner)
+
+
+def test_a_section_is_its_fields_under_a_dotted_prefix():
+    assert set(dataclass_schema(Outer)) == {"seed", "relabel.every", "relabel.sizes"}
+
+
+def test_build_returns_frozen_nested_settings_from_every_source(tmp_path):
+    config = tmp_path / "loop.yaml"
+    config.write_text("relabel:\n  every: 7\n")
+    values = resolve(dataclass_schema(Outer), path=config, overrides=["seed=3"])
+    settings = build(Outer, values)
+    assert settings == Outer(seed=3, relabel=Inner(every=7))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        settings.relabel.every = 1  # type: ignore[misc]
+
+
+def test_a_bad_value_in_a_section_names_the_file_and_line(tmp_path):
+    config = tmp_path / "loop.yaml"
+    config.write_text("seed: 1\nrelabel:\n  every: 0\n")
+    with pytest.raises(ConfigError, match=r"loop.yaml:3: relabel.every: must be at least 1"):
+        resolve(dataclass_schema(Outer), path=config)
+
+
+def test_values_from_a_mapping_name_their_source():
+    values = collect(dataclass_schema(Outer), mapping={"relabel": {"every": 2}}, where="dagger.json")
+    assert values.origin("relabel.every") == "dagger.json:2: relabel.every"
+    assert values.origin("seed") == "default seed"
