@@ -171,8 +171,11 @@ def _nearest(key: str, known: Iterable[str]) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _unknown(key: str, schema: Mapping[str, Setting]) -> str:
-    """`unknown setting 'x' (did you mean 'y'?)`; a section's keys are listed when nothing is close."""
+def _unknown(key: str, schema: Mapping[str, Setting], renamed: Mapping[str, str]) -> str:
+    """`unknown setting 'x' (did you mean 'y'?)`; a section's keys are listed when nothing is close;
+    a key of an older version names its new one (`renamed`: old key -> new key)."""
+    if key in renamed:
+        return f"'{key}' is now '{renamed[key]}'"
     hint = _nearest(key, schema)
     if not hint:
         section = key.rpartition(".")[0]
@@ -185,7 +188,8 @@ def _sections(schema: Mapping[str, Setting]) -> set[str]:
     return {key.rsplit(".", i)[0] for key in schema for i in range(1, key.count(".") + 1)}
 
 
-def read_file(path: str | Path, schema: Mapping[str, Setting]) -> tuple[dict[str, Any], dict[str, int]]:
+def read_file(path: str | Path, schema: Mapping[str, Setting],
+              renamed: Mapping[str, str] = {}) -> tuple[dict[str, Any], dict[str, int]]:
     """The file's values by dotted key, and the line of each; unknown keys and bad YAML raise
     `ConfigError` naming the file and line. Hyphens in keys are read as underscores."""
     path = Path(path)
@@ -193,10 +197,11 @@ def read_file(path: str | Path, schema: Mapping[str, Setting]) -> tuple[dict[str
         source = path.read_text()
     except OSError as error:
         raise ConfigError(f"{path}: cannot read config: {error.strerror or error}") from None
-    return read_text(source, str(path), schema)
+    return read_text(source, str(path), schema, renamed)
 
 
-def read_text(source: str, where: str, schema: Mapping[str, Setting]) -> tuple[dict[str, Any], dict[str, int]]:
+def read_text(source: str, where: str, schema: Mapping[str, Setting],
+              renamed: Mapping[str, str] = {}) -> tuple[dict[str, Any], dict[str, int]]:
     """`read_file` of YAML text; messages name `where` and the line."""
     path = where
     try:
@@ -227,19 +232,20 @@ def read_text(source: str, where: str, schema: Mapping[str, Setting]) -> tuple[d
                 values[key] = yaml.safe_load(yaml.serialize(value_node))
                 lines[key] = line
             else:
-                raise ConfigError(f"{path}:{line}: {_unknown(key, schema)}")
+                raise ConfigError(f"{path}:{line}: {_unknown(key, schema, renamed)}")
     walk(root, "")
     return values, lines
 
 
-def parse_override(assignment: str, schema: Mapping[str, Setting]) -> tuple[str, Any]:
+def parse_override(assignment: str, schema: Mapping[str, Setting],
+                   renamed: Mapping[str, str] = {}) -> tuple[str, Any]:
     """`dotted.key=value` (the value read as YAML) from `--set`."""
     key, equals, raw = assignment.partition("=")
     key = key.strip().replace("-", "_")
     if not equals or not key:
         raise ConfigError(f"--set {assignment}: expected KEY=VALUE")
     if key not in schema:
-        raise ConfigError(f"--set {assignment}: {_unknown(key, schema)}")
+        raise ConfigError(f"--set {assignment}: {_unknown(key, schema, renamed)}")
     try:
         return key, yaml.safe_load(raw)
     except yaml.YAMLError:
@@ -293,22 +299,23 @@ class Values(Mapping[str, Any]):
 
 def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None, overrides: Iterable[str] = (),
             flags: Mapping[str, tuple[str, Any]] | None = None, mapping: Mapping[str, Any] | None = None,
-            where: str = "settings") -> Values:
+            where: str = "settings", renamed: Mapping[str, str] = {}) -> Values:
     """The raw values, unchecked: defaults <- file (or a nested `mapping` of the same keys, from
     code, its values' origins named `where`) <- `--set` <- flags (`{key: (flag, value)}`, a value
     of None meaning "not given"). `check` converts them; a command may adjust raw values in
-    between (e.g. one of two alternatives replacing the other)."""
+    between (e.g. one of two alternatives replacing the other). A key in `renamed` (old -> new)
+    is refused with one line naming its new key."""
     values = {key: setting.default for key, setting in schema.items()}
     origins = {key: f"default {key}" for key in schema}
     given: dict[str, str] = {}
     if path is not None or mapping is not None:
         source = str(path) if mapping is None else where
-        file_values, lines = (read_file(path, schema) if mapping is None else
-                              read_text(yaml.safe_dump(dict(mapping)), source, schema))
+        file_values, lines = (read_file(path, schema, renamed) if mapping is None else
+                              read_text(yaml.safe_dump(dict(mapping)), source, schema, renamed))
         for key, value in file_values.items():
             values[key], origins[key], given[key] = value, f"{source}:{lines[key]}: {key}", "file"
     for assignment in overrides:
-        key, value = parse_override(assignment, schema)
+        key, value = parse_override(assignment, schema, renamed)
         values[key], origins[key], given[key] = value, f"--set {key}", "set"
     for key, (flag, value) in (flags or {}).items():
         if value is not None:

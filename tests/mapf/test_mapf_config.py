@@ -46,3 +46,13 @@ def test_values_from_a_mapping_name_their_source():
     values = collect(dataclass_schema(Outer), mapping={"relabel": {"every": 2}}, where="dagger.json")
     assert values.origin("relabel.every") == "dagger.json:2: relabel.every"
     assert values.origin("seed") == "default seed"
+
+
+def test_a_renamed_key_names_its_new_key_in_a_file_and_in_set(tmp_path):
+    config = tmp_path / "old.yaml"
+    config.write_text("seed: 1\nevery: 3\n")
+    renamed = {"every": "relabel.every"}
+    with pytest.raises(ConfigError, match=r"old.yaml:2: 'every' is now 'relabel.every'"):
+        collect(dataclass_schema(Outer), path=config, renamed=renamed)
+    with pytest.raises(ConfigError, match=r"--set every=3: 'every' is now 'relabel.every'"):
+        collect(dataclass_schema(Outer), overrides=["every=3"], renamed=renamed)
