@@ -8,9 +8,11 @@ It sits between the data layers and the trainer (docs/architecture.md): it impor
 Modules: `suites` (benchmark folders -> instances; the packaged sets in `benchmark/` are the
 default), `packed` (the package's compact suite file) and `pack_benchmark` (its converter from
 a pogema-benchmark checkout), `baselines` (published results), `episode`
-(the episode loop and move history, the `EvalPolicy` protocol), `baseline_policies` (expert,
-greedy, random), `shield` (CS-PIBT as a policy option), `variants` (`PolicySpec`: a picklable
-policy variant), `runner` (jobs, Ray workers), `cluster` (joining Ray), `held_out` (generated
-held-out instances and the success rate on them), `summary` and `intervals` (means with 95%
-intervals), `plots`, `cli` (the `training evaluate` command's settings and outputs).
+(the episode loop, the `EvalPolicy` protocol), `baseline_policies` (expert, greedy, random),
+`shield` (CS-PIBT as a policy option), `variants` (`PolicySpec`: a picklable policy variant;
+the expert's settings), `runner` (jobs, Ray workers), `cluster` (joining Ray), `held_out`
+(generated held-out instances and the success rate on them), `summary` and `intervals` (means
+with 95% intervals), `plots`; the `training evaluate` command: `settings` (its frozen
+settings), `jobs` (the checked plan of episodes), `play` (playing it into OUT), `outputs` (the
+files in OUT, resuming) and `cli` (parsing and printing).
 """

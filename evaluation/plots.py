@@ -7,6 +7,7 @@ and inside Ray workers alike.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -20,16 +21,31 @@ from evaluation.baselines import PublishedResults
 from evaluation.summary import SUCCESS_METRIC, variant_label
 
 RATIO_METRICS = (("soc_ratio_expert", "our expert"), ("soc_ratio_lacam", "published LaCAM"))
+# What the terms of a variant's name mean (evaluation.summary.variant_label), by how each starts.
+VARIANT_TERMS = (
+    ("R=", "R: communication rounds"), ("p=", "p: message failure probability"), ("k=", "k: neighbours heard"),
+    ("argmax", "argmax: the most likely action"), ("sample", "sample: actions drawn from the policy's "
+                                                            "probabilities (T: their temperature)"),
+    ("+", "+cs-pibt: the CS-PIBT collision shield"),
+)
 
-
-# What the variant names in a legend mean (evaluation.summary.variant_label).
-VARIANT_KEY = ("R: communication rounds; p: message failure probability; k: neighbours heard; "
-               "argmax / sample: how actions are chosen; +shield: the CS-PIBT collision shield")
 
 def _colour(variant_index: int) -> str:
     """A variant's colour (tab10 by its position among the suite's variants), the same in
     every figure."""
     return f"C{variant_index % 10}"
+
+
+def variant_key(variants: Sequence[str]) -> str:
+    """What the terms in these variant names mean, those that occur only (empty: none does)."""
+    terms = {term for variant in variants for term in variant.split()[1:]}
+    return "; ".join(meaning for start, meaning in VARIANT_TERMS if any(t.startswith(start) for t in terms))
+
+
+def _add_key(figure: Figure, variants: Sequence[str]) -> None:
+    """The variants' key under everything else (the tight bounding box takes it in)."""
+    key = "\n".join(textwrap.wrap(variant_key(variants), 110))
+    figure.text(0.01, -0.01, key, fontsize=7, color="dimgrey", va="top")
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -47,7 +63,8 @@ def success_rate_plot(
     figure = Figure(figsize=(6, 4))
     axes = figure.add_subplot()
     entries = [e for e in summary if e["suite"] == suite]
-    for v, variant in enumerate(dict.fromkeys(e["variant"] for e in entries)):
+    variants = list(dict.fromkeys(e["variant"] for e in entries))
+    for v, variant in enumerate(variants):
         points = [e for e in entries if e["variant"] == variant]
         agents = [e["agents"] for e in points]
         rates = [e[SUCCESS_METRIC]["mean"] for e in points]
@@ -67,7 +84,7 @@ def success_rate_plot(
     axes.set_ylim(-0.02, 1.02)
     axes.grid(alpha=0.3)
     axes.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    figure.text(0.01, 0.005, VARIANT_KEY, fontsize=6, color="dimgrey", va="bottom")
+    _add_key(figure, variants)
     return _save(figure, path)
 
 
@@ -116,13 +133,16 @@ def soc_ratio_plot(rows: Sequence[dict[str, Any]], suite: str, path: Path) -> Pa
     if not drawn:
         return None
     figure.suptitle(f"{suite}: SoC ratio on instances both solved")
-    figure.text(0.01, 0.005, VARIANT_KEY, fontsize=6, color="dimgrey", va="bottom")
+    _add_key(figure, variants)
     return _save(figure, path)
 
 
 def no_ratio_reason(rows: Sequence[dict[str, Any]], metric: str) -> str:
     """Why a SoC-ratio panel has no box: the reference expert never played (`--reference none`),
-    or no instance was solved by both."""
-    if metric == "soc_ratio_expert" and not any(r["policy"] == "expert" or r.get(metric) is not None for r in rows):
-        return "the expert reference did not run (--reference none)"
+    it is the only policy (not compared with itself), or no instance was solved by both."""
+    if metric == "soc_ratio_expert":
+        if not any(r["policy"] == "expert" for r in rows):
+            return "the expert reference did not run (--reference none)"
+        if all(r["policy"] == "expert" for r in rows):
+            return "only the expert played: it is the reference"
     return "no instance solved by both"

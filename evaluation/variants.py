@@ -6,7 +6,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from expert.solver import MODES as EXPERT_MODES
 from mapf import config
+from mapf.config import checked
 from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolicy
 from evaluation.episode import EvalPolicy
 
@@ -16,6 +18,16 @@ SHIELDED_KINDS = ("model", "greedy")  # the policies whose choices CS-PIBT can r
 # a process with torch's cache warm, ~30 s cold) is then repaid by ~1.6x faster steps
 # (docs/benchmarks/rollout.md: a 24-agent held-out episode, 2.46 -> 1.56 CPU-s).
 COMPILE_FROM_EPISODES = 16
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """The expert's budget (`expert:` in a config): LaCAM* by the clock, or a deterministic
+    number of iterations (the same plans on any machine)."""
+
+    mode: str = checked("lacam*", config.choice(EXPERT_MODES, what="expert mode"))
+    max_iterations: int | None = checked(None, config.integer(minimum=1, optional=True))
+    time_limit: float = checked(1.0, config.number(0.0, low_open=True))  # seconds per instance
 
 
 @dataclass(frozen=True)
@@ -34,9 +46,7 @@ class PolicySpec:
     compile: bool = False  # torch.compile the network (same actions up to float rounding, faster)
     neighbours: str | None = None  # the tokenizer's neighbour rule; None: the checkpoint's (as it was trained)
     history: str = "executed"  # the moves made, or "intended": the actions chosen (episode.HISTORIES)
-    expert_time_limit: float = 1.0
-    expert_mode: str = "lacam*"
-    expert_iterations: int | None = None
+    expert: ExpertSettings = ExpertSettings()  # kind "expert": its budget
     # For kind "model": the trainer's function that builds the policy from this spec (a
     # module-level function, so it pickles by reference to Ray workers); evaluation itself
     # never imports the trainer.
@@ -89,8 +99,8 @@ def build_policy(spec: PolicySpec) -> EvalPolicy:
     if spec.kind == "greedy":
         return GreedyPolicy(shield=spec.shield)
     if spec.kind == "expert":
-        return ExpertPolicy(time_limit=spec.expert_time_limit, mode=spec.expert_mode,
-                            max_iterations=spec.expert_iterations)
+        return ExpertPolicy(time_limit=spec.expert.time_limit, mode=spec.expert.mode,
+                            max_iterations=spec.expert.max_iterations)
     if spec.kind == "model":
         if spec.model_builder is None:
             raise ValueError("the model policy needs the trainer's builder (run it with `training evaluate`)")
@@ -107,3 +117,10 @@ class ModelSupport:
 
     build: Callable[[PolicySpec], EvalPolicy]
     checkpoint_file: Callable[[str], Path]
+
+
+def checkpoint_problem(path: str, error: Exception) -> str:
+    """One line for a checkpoint that cannot be loaded: the loader's message when it names the
+    file, else the file and the error."""
+    message = " ".join(str(error).split())
+    return message if path in message else f"{path}: not a usable checkpoint ({type(error).__name__}: {message})"

@@ -47,7 +47,7 @@ from pipeline.shard_task import DrawnInstance, Episode, draw_instance, solve, wr
 from pipeline.stats import ShardStats
 from storage.plans import Plan, tokenize
 from storage.writer import file_sha256
-from evaluation.cli import checkpoint_problem
+from evaluation.variants import checkpoint_problem
 from tokenizer.history import empty_history, push_history
 from tokenizer.vocab import HISTORY_LENGTH
 

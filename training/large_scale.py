@@ -36,9 +36,11 @@ import torch
 
 import mapf
 # evaluation's own reader of an episodes log (whole lines only: a torn last line is no row)
-from evaluation.cli import EvaluationInputError, _read_episodes, checkpoint_problem
+from evaluation.outputs import read_episodes
 from evaluation.episode import HISTORIES, run_episode
 from evaluation.runner import episode_seed
+from evaluation.settings import EvaluationInputError
+from evaluation.variants import checkpoint_problem
 from mapf import config
 from mapf.cli_util import fail
 from mapf.io_util import atomic_write_text
@@ -190,7 +192,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     out = Path(values["out"])
     if out.exists() and not out.is_dir():
         raise values.error("out", f"{out} exists and is not a folder")
-    _read_episodes(out / EPISODES_FILE)  # a damaged file fails here, not after the first episode
+    read_episodes(out / EPISODES_FILE)  # a damaged file fails here, not after the first episode
     checkpoint = checkpoint_file(values["checkpoint"]).resolve()
     if not checkpoint.is_file():
         raise values.error("checkpoint", f"{checkpoint}: checkpoint not found")
@@ -301,7 +303,7 @@ def run(settings: Settings) -> list[dict[str, Any]]:
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
     path = out / EPISODES_FILE
-    rows, whole = _read_episodes(path)
+    rows, whole = read_episodes(path)
     if path.exists() and path.stat().st_size > whole:  # a torn last line: that episode plays again
         with open(path, "r+b") as file:
             file.truncate(whole)

@@ -121,17 +121,33 @@ def test_the_module_exits_2_with_one_line(tmp_path: Path) -> None:
 
 
 def test_every_shipped_config_is_valid() -> None:
-    import argparse
-
-    from evaluation.cli import load_settings
+    from evaluation.settings import load_settings
 
     configs = sorted((REPO / "configs" / "eval").glob("*.yaml"))
     assert len(configs) >= 5
-    sweeps = {path.stem: load_settings(argparse.Namespace(config=str(path))) for path in configs}
-    assert sweeps["ablation-rounds"]["comm_rounds"] == (1, 2, 3, 4, 5, 6, 7, 8)
-    assert sweeps["ablation-rounds"]["suite"] == ("warehouse",)
-    assert sweeps["ablation-message-failure"]["message_failure"] == (0.0, 0.2, 0.5)
-    assert sweeps["ablation-neighbors"]["neighbor_limit"] == (1, 2, 4, 8, 13)
+    sweeps = {path.stem: load_settings(path=path, overrides=["checkpoint=any.ckpt"]) for path in configs}
+    assert sweeps["ablation-rounds"].comm_rounds == (1, 2, 3, 4, 5, 6, 7, 8)
+    assert sweeps["ablation-rounds"].suite == ("warehouse",)
+    assert sweeps["ablation-message-failure"].message_failure == (0.0, 0.2, 0.5)
+    assert sweeps["ablation-neighbors"].neighbor_limit == (1, 2, 4, 8, 13)
+    assert sweeps["pogema"].expert.time_limit == 1.0
+
+
+def test_the_expert_section_and_its_old_keys(capsys, tmp_path: Path) -> None:
+    from evaluation.settings import load_settings
+
+    config = tmp_path / "eval.yaml"
+    config.write_text("policy: [expert]\nexpert:\n  mode: lacam\n  max_iterations: 20\n")
+    settings = load_settings(path=config, overrides=["expert.time_limit=0.5"])
+    assert (settings.expert.mode, settings.expert.max_iterations, settings.expert.time_limit) == ("lacam", 20, 0.5)
+    # The flags keep their names, mapped onto the section's keys.
+    flagged = load_settings(path=config, flags={"expert.max_iterations": ("--expert-iterations", "30")})
+    assert flagged.expert.max_iterations == 30
+    # A key from before the section: one line naming its new key.
+    config.write_text("policy: [expert]\nexpert_iterations: 20\n")
+    _fails(capsys, ["--config", str(config)], "eval.yaml:2: 'expert_iterations' is now 'expert.max_iterations'")
+    _fails(capsys, ["--policy", "expert", "--set", "expert_mode=lacam"], "'expert_mode' is now 'expert.mode'")
+    _fails(capsys, ["--policy", "expert", "--set", "expert_time_limit=2"], "'expert_time_limit' is now 'expert.time_limit'")
 
 
 def test_unknown_policy_and_checkpoint_without_model(capsys, benchmark_dir: Path, tmp_path: Path) -> None:

@@ -73,17 +73,41 @@ def test_an_out_of_other_settings_is_refused(benchmark_dir: Path, tmp_path: Path
         main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1", "--expert-iterations", "30"))
     err = capsys.readouterr().err.strip()
     assert stop.value.code == 2 and err.count("\n") == 0
-    assert "holds episodes of another evaluation (expert {'time_limit': 1.0, 'mode': 'lacam*', 'iterations': 20} " \
-           "there, {'time_limit': 1.0, 'mode': 'lacam*', 'iterations': 30} here)" in err
+    assert "holds episodes of another evaluation (expert {'mode': 'lacam*', 'max_iterations': 20, 'time_limit': 1.0} " \
+           "there, {'mode': 'lacam*', 'max_iterations': 30, 'time_limit': 1.0} here)" in err
     assert (out / "episodes.jsonl").read_bytes() == before
     # Without the expert (--reference none) the expert's settings do not matter, and stay recorded.
     assert main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1", "--reference", "none",
                       "--expert-iterations", "30")) == 0
-    assert json.loads((out / "run.json").read_text())["identity"]["expert"]["iterations"] == 20
+    assert json.loads((out / "run.json").read_text())["identity"]["expert"]["max_iterations"] == 20
     (out / "run.json").unlink()  # episodes whose settings are unknown
     with pytest.raises(SystemExit) as stop:
         main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1"))
     assert stop.value.code == 2 and "without a readable run.json" in capsys.readouterr().err
+
+
+def test_an_out_written_before_the_expert_section_still_resumes(benchmark_dir: Path, tmp_path: Path, played,
+                                                                capsys) -> None:
+    out = tmp_path / "out"
+    args = _args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1")
+    assert main(args) == 0
+    # run.json as evaluate wrote it before the `expert:` section (2026-12-24): the expert's
+    # budget under `iterations`.
+    (out / "run.json").write_text(json.dumps({"identity": {
+        "benchmark": str(benchmark_dir.resolve()), "checkpoint_sha256": None, "observation": None,
+        "expert": {"time_limit": 1.0, "mode": "lacam*", "iterations": 20}}, "version": "0.1.0"}, indent=1) + "\n")
+    played.clear()
+    capsys.readouterr()
+    assert main(args) == 0 and played == []
+    assert "2 of 2 episodes already played, 0 to go" in capsys.readouterr().err
+    assert json.loads((out / "run.json").read_text())["identity"]["expert"] == {
+        "mode": "lacam*", "max_iterations": 20, "time_limit": 1.0}
+    # Another budget than the one recorded the old way is still another evaluation.
+    (out / "run.json").write_text(json.dumps({"identity": {
+        "benchmark": str(benchmark_dir.resolve()), "expert": {"time_limit": 1.0, "mode": "lacam*", "iterations": 30}}}))
+    with pytest.raises(SystemExit) as stop:
+        main(args)
+    assert stop.value.code == 2 and "holds episodes of another evaluation" in capsys.readouterr().err
 
 
 def test_a_failing_episode_does_not_stop_the_others(benchmark_dir: Path, tmp_path: Path, monkeypatch, played,
@@ -133,6 +157,21 @@ def test_ctrl_c_keeps_the_finished_episodes(benchmark_dir: Path, tmp_path: Path,
     played.clear()
     assert main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "3")) == 0
     assert len(played) == 4 and len(_rows(out)) == 6
+
+
+def test_ctrl_c_after_the_last_episode_says_so(benchmark_dir: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    import evaluation.play
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(evaluation.play, "write_results", interrupted)  # during the summary and plots
+    out = tmp_path / "out"
+    assert main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1")) == 130
+    assert "interrupted: 2 of 2 episodes are in" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert main(_args(benchmark_dir, out, "--policy", "greedy", "--max-instances", "1")) == 0
+    assert (out / "summary.json").exists()
 
 
 def test_outputs_of_earlier_runs_that_this_run_does_not_make_are_removed(benchmark_dir: Path,

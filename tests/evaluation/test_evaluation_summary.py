@@ -73,3 +73,16 @@ def test_an_empty_ratio_panel_says_why():
     assert no_ratio_reason([model, {"policy": "expert", "soc_ratio_expert": None}], "soc_ratio_expert") \
         == "no instance solved by both"
     assert no_ratio_reason([model], "soc_ratio_lacam") == "no instance solved by both"
+    assert no_ratio_reason([{"policy": "expert"}], "soc_ratio_expert") == "only the expert played: it is the reference"
+
+
+def test_a_legend_says_what_its_variant_names_mean():
+    from evaluation.plots import variant_key
+
+    assert variant_label({"policy": "model", "message_failure": 0.0, "sampling": "sample"}) == "model p=0.0 sample"
+    assert variant_key(["model p=0.0 sample"]) == ("p: message failure probability; sample: actions drawn from the "
+                                                   "policy's probabilities (T: their temperature)")
+    assert variant_key(["greedy +cs-pibt", "model R=2 k=4 argmax"]) == (
+        "R: communication rounds; k: neighbours heard; argmax: the most likely action; "
+        "+cs-pibt: the CS-PIBT collision shield")
+    assert variant_key(["greedy", "expert"]) == ""
