@@ -33,6 +33,7 @@ from evaluation.variants import ModelSupport
 from expert.solver import MODES as EXPERT_MODES
 from mapf import config
 from mapf.cli_util import fail
+from tokenizer.vocab import NUM_SLOTS
 
 EXIT_FAILED_EPISODES = 1
 EXIT_INTERRUPTED = 130  # the shell's code for Ctrl-C
@@ -57,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     model = parser.add_argument_group("model policy (each list flag sweeps its values)")
     model.add_argument("--comm-rounds", help="communication rounds R (default: the checkpoint's)")
     model.add_argument("--message-failure", help="probability a message is replaced by noise (default 0)")
-    model.add_argument("--neighbor-limit", help="hear only the first k of 13 slots (default all)")
+    model.add_argument("--neighbor-limit", help=f"hear only the first k of {NUM_SLOTS} slots (default all)")
     model.add_argument("--shield", help="cs-pibt: resolve the choices of the model (and of greedy) with CS-PIBT; "
                                         "centralised")
     sampling = model.add_mutually_exclusive_group()
