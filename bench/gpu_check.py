@@ -113,11 +113,11 @@ def machine(device: str) -> dict[str, Any]:
 def paper_checkpoint(path: Path, config: str | None = None) -> Path:
     """A random-weight model saved as a policy checkpoint: the paper's, or `config`'s network
     (the step cost does not depend on the weights)."""
-    from training.config import ModelConfig, load_config
+    from training.config import ModelConfig, load_settings
     from training.model import LCMAPF
     from training.policy import Policy
 
-    model = ModelConfig() if config is None else ModelConfig.from_dict(load_config(config)["model"])
+    model = ModelConfig() if config is None else load_settings(config).model
     Policy(LCMAPF(model)).save(path)
     return path
 

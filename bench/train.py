@@ -107,13 +107,13 @@ def measure(args: argparse.Namespace) -> dict:
     import torch.nn.functional as F
 
     from storage import collate
-    from training.config import ModelConfig, load_config
+    from training.config import load_settings
     from training.model import LCMAPF
     from training.module import parameter_groups
 
     device = torch.device(args.device)
     torch.manual_seed(0)
-    model = LCMAPF(ModelConfig.from_dict(load_config(args.config)["model"])).to(device)
+    model = LCMAPF(load_settings(args.config).model).to(device)
     if args.compile:
         model.compile(dynamic=True, backend=args.compile_backend)  # as training.module does with trainer.compile
     optimizer = torch.optim.AdamW(parameter_groups(model, 0.1), lr=1e-4, betas=(0.9, 0.95),

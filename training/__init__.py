@@ -1,17 +1,30 @@
 """The LC-MAPF model, its Lightning trainer, the policy API and the `training` commands
-(`fit`, `evaluate`: the `evaluation` package with the trained policy, `scale`)."""
+(`fit`, `evaluate`: the `evaluation` package with the trained policy, `scale`).
+
+The public API, what other packages use: `Policy` (a trained network acting for every agent),
+`fit(...)` (`training fit` as a function: returns a `FitResult`; raises `ConfigError`,
+`FitError` or `FitStopped`), `FitConfig` and `load_settings` (its checked settings).
+
+The names are imported on first use (PEP 562), so `training --help` does not pay for torch.
+"""
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
-__all__ = ["Policy"]
+# Every public name and the module that defines it.
+_HOMES = {
+    "Policy": "policy",
+    "fit": "fitting", "FitResult": "fitting", "FitError": "fitting", "FitStopped": "fitting",
+    "ConfigError": "config", "FitConfig": "config", "load_settings": "config",
+}
+__all__ = sorted(_HOMES)
 
 
 def __getattr__(name: str) -> Any:
-    # Lazy, so `training --help` does not pay for importing torch.
-    if name == "Policy":
-        from training.policy import Policy
-
-        return Policy
-    raise AttributeError(f"module 'training' has no attribute {name!r}")
+    if name not in _HOMES:
+        raise AttributeError(f"module 'training' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"training.{_HOMES[name]}"), name)
+    globals()[name] = value  # later lookups skip this function
+    return value

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import errno
 import sys
 
 from mapf.cli_util import fail
@@ -31,40 +30,16 @@ def _fill_fit(fit: argparse.ArgumentParser) -> None:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    from training.config import FLAGS, ConfigError, load_config
-    from training.fit import FitError, plan_fit
-    from training.fit import run_fit as train
+    from training.config import ConfigError
+    from training.fitting import FitError, FitStopped, fit
 
     try:
-        config = load_config(args.config, args.overrides, {flag: getattr(args, flag) for flag in FLAGS})
-        plan = plan_fit(config, args.resume)
+        fit(args.config, overrides=args.overrides, data=args.data, run_dir=args.run_dir, max_steps=args.max_steps,
+            init_from=args.init_from, resume=args.resume)
     except (ConfigError, FitError) as error:
         fail(str(error))
-    target = plan.target
-    if target.resume_from:
-        print(f"run folder: {target.version_dir} (resuming from {target.resume_from}"
-              + (f": {target.reason})" if target.reason else ")"))
-    else:
-        print(f"run folder: {target.version_dir} (new run" + (f"; --resume auto: {target.reason})" if target.reason else ")"))
-    from storage import ShardError
-
-    try:
-        train(plan)
-    except ShardError as error:
-        # A shard damaged after it was written (its checksum, checked as it is read): stop rather
-        # than train on it. In a loader worker torch re-raises it with the worker's traceback
-        # before the message, so the message is the last line.
-        message = str(error).strip().splitlines()[-1].split("ShardError: ", 1)[-1]
-        print(f"error: {message}; training stopped, the checkpoints written before are "
-              "whole: repair or regenerate the shard (a re-run of its `pipeline generate` command remakes it), "
-              "then run the same command with --resume auto", file=sys.stderr)
-        return EXIT_FAILED
-    except OSError as error:
-        if error.errno not in (errno.ENOSPC, errno.EDQUOT):
-            raise
-        # Checkpoints are atomic (training.checkpoint_io): the one being written is dropped whole.
-        print(f"error: {error}; training stopped, the checkpoints written before are whole: free space "
-              "and run the same command with --resume auto", file=sys.stderr)
+    except FitStopped as error:
+        print(f"error: {error}", file=sys.stderr)
         return EXIT_FAILED
     return 0
 

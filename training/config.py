@@ -1,23 +1,24 @@
-"""Training configuration: the schema of `training fit`, on the shared configuration layer.
+"""Training configuration: the settings of `training fit`, on the shared configuration layer.
 
-A config is a plain nested dict (so it round-trips through YAML, checkpoints and TensorBoard
-hparams unchanged); `load_config` fills in every default and checks every key with
-`mapf.config` (one-line errors naming the file and line, `--set` or the flag), so code can
-index it directly.
+`FitConfig` is one frozen dataclass of sections (`model`, `loss`, `optim`, `data`, `trainer`,
+`validation`, `checkpoint`, `closed_loop`) whose fields carry their checks; `load_settings`
+resolves a YAML file, `--set` and the flags into it with `mapf.config` (one-line errors naming
+the file and line, `--set` or the flag). `FitConfig.to_dict()` is the plain nested form that
+checkpoints, hparams.yaml and run identities store, and `FitConfig.from_dict` reads it back.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
-from mapf.config import (ConfigError, Setting, Values, boolean, check, check_fields, checked, choice, collect,
-                         dataclass_schema, integer, items, list_of, number, text)
+from mapf.config import (ConfigError, Setting, Values, boolean, build, check, check_fields, checked, choice, collect,
+                         dataclass_schema, integer, items, list_of, number, section, text)
 from storage.schema import FORMATS
 from tokenizer import vocab
 
-__all__ = ["ConfigError", "ModelConfig", "SCHEMA", "build_config", "load_config"]
+__all__ = ["ConfigError", "FitConfig", "ModelConfig", "SCHEMA", "build_config", "load_settings"]
 
 POSITIVE = integer(minimum=1)
 HEAD_NORMS = ("token", "sequence")  # training.blocks.HeadNorm
@@ -118,55 +119,105 @@ def _map_type(value: Any) -> str:
     return choice(mapf.MAP_GENERATORS, what="map type")(value)
 
 
-# Every key a training config may have, its default and its check. `optim.decay_steps` left at
-# None is `trainer.max_steps`.
-SCHEMA: dict[str, Setting] = {
-    "name": Setting("lcmapf", _run_name),
-    "seed": Setting(0, integer(minimum=0)),
-    "run_dir": Setting("runs", text()),
-    # Fine-tuning: start a new run from the weights of this checkpoint (same model config); the
-    # optimizer, learning-rate schedule and data stream start afresh. Ignored when resuming.
-    "init_from": Setting(None, text(optional=True)),
-    **dataclass_schema(ModelConfig, "model."),
-    "loss.every_round": Setting(False, boolean()),  # also supervise the logits after every round
+@dataclass(frozen=True)
+class LossConfig:
+    every_round: bool = checked(False, boolean())  # also supervise the logits after every round
     # Cross-entropy weights of the expert's a_t, a_{t+1}, ... (one action head each; the authors'
     # code: [4, 2, 1]); labels past a plan's end are ignored. Future labels need schema-v2 shards.
-    "loss.future_actions": Setting([1.0], list_of(number(0.0, low_open=True))),
-    "optim.lr": Setting(6.0e-4, number(0.0, low_open=True)),
-    "optim.min_lr": Setting(6.0e-5, number(0.0, low_open=True)),
-    "optim.warmup_steps": Setting(8000, integer(minimum=0)),  # optimizer steps
-    "optim.decay_steps": Setting(None, integer(minimum=1, optional=True)),  # of the cosine
-    "optim.betas": Setting([0.9, 0.95], _betas),
-    "optim.weight_decay": Setting(0.1, number(0.0)),
+    future_actions: list[float] = checked([1.0], list_of(number(0.0, low_open=True)))
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    lr: float = checked(6.0e-4, number(0.0, low_open=True))
+    min_lr: float = checked(6.0e-5, number(0.0, low_open=True))
+    warmup_steps: int = checked(8000, integer(minimum=0))  # optimizer steps
+    decay_steps: int | None = checked(None, integer(minimum=1, optional=True))  # of the cosine; None: trainer.max_steps
+    betas: list[float] = checked([0.9, 0.95], _betas)
+    weight_decay: float = checked(0.1, number(0.0))
     # matrices: weight decay on matrices, embeddings and learned query tables only; all_2d: also
     # on the differential-attention lambdas and m^0 (the authors' code, where those are 2-D)
-    "optim.decay": Setting("matrices", choice(DECAYS, what="decay")),
-    "data.path": Setting("data/default", _dataset_paths),
-    "data.format": Setting("zarr", choice(FORMATS, what="format")),
-    "data.batch_size": Setting(32, POSITIVE),  # samples (timesteps with all their agents) per micro-batch
-    "data.num_workers": Setting(2, integer(minimum=0)),
-    "data.shuffle_buffer": Setting(4096, POSITIVE),
-    "trainer.max_steps": Setting(800_000, POSITIVE),  # optimizer steps
-    "trainer.accumulate_grad_batches": Setting(16, POSITIVE),
-    "trainer.precision": Setting("auto", choice(PRECISIONS, what="precision")),
-    "trainer.accelerator": Setting("auto", choice(ACCELERATORS, what="accelerator")),
-    "trainer.devices": Setting(1, _devices),
-    "trainer.strategy": Setting("auto", _strategy),
-    "trainer.num_nodes": Setting(1, POSITIVE),
-    "trainer.gradient_clip_val": Setting(1.0, number(0.0, optional=True)),
-    "trainer.log_every_n_steps": Setting(50, POSITIVE),
-    "trainer.compile": Setting(False, boolean()),  # torch.compile the network (docs/benchmarks/train.md)
-    "trainer.threads": Setting(None, integer(minimum=1, optional=True)),  # torch threads on CPU; None: torch's
-    "validation.every_n_steps": Setting(2000, integer(minimum=0)),  # optimizer steps; 0 = never
-    "validation.batches": Setting(50, POSITIVE),  # micro-batches per validation
-    "checkpoint.every_n_steps": Setting(5000, integer(minimum=0)),  # periodic (last.ckpt follows them)
-    "closed_loop.every_n_steps": Setting(0, integer(minimum=0)),  # 0 = off; evaluation.held_out instances
-    "closed_loop.instances": Setting(8, POSITIVE),
-    "closed_loop.map_type": Setting("random", _map_type),
-    "closed_loop.agents": Setting(16, POSITIVE),
-    "closed_loop.seed": Setting(12345, integer(minimum=0)),
-    "closed_loop.sample": Setting(False, boolean()),  # agents sample (argmax repeats deadlocks for ever)
-}
+    decay: str = checked("matrices", choice(DECAYS, what="decay"))
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    path: str | list[str] = checked("data/default", _dataset_paths)
+    format: str = checked("zarr", choice(FORMATS, what="format"))
+    batch_size: int = checked(32, POSITIVE)  # samples (timesteps with all their agents) per micro-batch
+    num_workers: int = checked(2, integer(minimum=0))
+    shuffle_buffer: int = checked(4096, POSITIVE)
+
+
+@dataclass(frozen=True)
+class TrainerConfig:
+    max_steps: int = checked(800_000, POSITIVE)  # optimizer steps
+    accumulate_grad_batches: int = checked(16, POSITIVE)
+    precision: str = checked("auto", choice(PRECISIONS, what="precision"))
+    accelerator: str = checked("auto", choice(ACCELERATORS, what="accelerator"))
+    devices: int | str | list[int] = checked(1, _devices)
+    strategy: str = checked("auto", _strategy)
+    num_nodes: int = checked(1, POSITIVE)
+    gradient_clip_val: float | None = checked(1.0, number(0.0, optional=True))
+    log_every_n_steps: int = checked(50, POSITIVE)
+    compile: bool = checked(False, boolean())  # torch.compile the network (docs/benchmarks/train.md)
+    threads: int | None = checked(None, integer(minimum=1, optional=True))  # torch threads on CPU; None: torch's
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    every_n_steps: int = checked(2000, integer(minimum=0))  # optimizer steps; 0 = never
+    batches: int = checked(50, POSITIVE)  # micro-batches per validation
+
+
+@dataclass(frozen=True)
+class CheckpointConfig:
+    every_n_steps: int = checked(5000, integer(minimum=0))  # periodic (last.ckpt follows them)
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """The periodic closed-loop check on evaluation.held_out instances."""
+
+    every_n_steps: int = checked(0, integer(minimum=0))  # 0 = off
+    instances: int = checked(8, POSITIVE)
+    map_type: str = checked("random", _map_type)
+    agents: int = checked(16, POSITIVE)
+    seed: int = checked(12345, integer(minimum=0))
+    sample: bool = checked(False, boolean())  # agents sample (argmax repeats deadlocks for ever)
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Every setting of `training fit`, checked (`load_settings`); `to_dict()` is the plain
+    nested form that checkpoints, hparams.yaml and run identities store."""
+
+    name: str = checked("lcmapf", _run_name)
+    seed: int = checked(0, integer(minimum=0))
+    run_dir: str = checked("runs", text())
+    # Fine-tuning: start a new run from the weights of this checkpoint (same model config); the
+    # optimizer, learning-rate schedule and data stream start afresh. Ignored when resuming.
+    init_from: str | None = checked(None, text(optional=True))
+    model: ModelConfig = section(ModelConfig)
+    loss: LossConfig = section(LossConfig)
+    optim: OptimConfig = section(OptimConfig)
+    data: DataConfig = section(DataConfig)
+    trainer: TrainerConfig = section(TrainerConfig)
+    validation: ValidationConfig = section(ValidationConfig)
+    checkpoint: CheckpointConfig = section(CheckpointConfig)
+    closed_loop: ClosedLoopConfig = section(ClosedLoopConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "FitConfig":
+        """The settings of a nested dict (a `to_dict()`, a checkpoint's), checked as a file's."""
+        return load_settings(None, mapping=values)
+
+
+# Every key a training config may have, its default and its check.
+SCHEMA: dict[str, Setting] = dataclass_schema(FitConfig)
 
 # The flags of `training fit` that set a key (flags win over --set and the file).
 FLAGS = {"data": "data.path", "run_dir": "run_dir", "max_steps": "trainer.max_steps", "init_from": "init_from"}
@@ -178,28 +229,34 @@ def _check_together(values: Values) -> None:
     if values["optim.min_lr"] > values["optim.lr"]:
         raise values.error("optim.min_lr", f"must not exceed optim.lr ({values['optim.lr']:g}), "
                                            f"got {values['optim.min_lr']:g}")
-    values.replace("loss.future_actions", list(values["loss.future_actions"]))
+    values.replace("loss.future_actions", list(values["loss.future_actions"]))  # a list, as checkpoints store it
     heads = len(values["loss.future_actions"]) - 1
     if values.given.get("model.future_heads") and values["model.future_heads"] != heads:
         raise values.error("model.future_heads", f"is {values['model.future_heads']} but loss.future_actions "
                                                  f"has {heads + 1} weights (it sets the heads: leave it out)")
     values.replace("model.future_heads", heads, values.origin("loss.future_actions"))
+
+
+def load_settings(path: str | Path | None, overrides: Iterable[str] = (), flags: dict[str, Any] | None = None,
+                  mapping: dict[str, Any] | None = None) -> FitConfig:
+    """The checked settings of `training fit`: defaults <- YAML file (or a nested `mapping`) <-
+    `--set` <- flags (`{flag name: value}` of FLAGS, None = not given)."""
+    given = {key: (f"--{flag.replace('_', '-')}", (flags or {}).get(flag)) for flag, key in FLAGS.items()}
+    values = check(SCHEMA, collect(SCHEMA, path=path, overrides=overrides, flags=given, mapping=mapping,
+                                   kind="train"))
+    _check_together(values)
     try:
-        ModelConfig.from_dict(values.nested("model."))
-    except ConfigError as error:
+        return build(FitConfig, values)
+    except ConfigError as error:  # the model's own cross-field check (pad_token in the vocabulary)
         raise values.error("model.pad_token", str(error)) from None
 
 
-def load_config(path: str | Path | None, overrides: list[str] = (), flags: dict[str, Any] | None = None,
-                mapping: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The checked config of `training fit`: defaults <- YAML file (or a nested `mapping`) <-
-    `--set` <- flags (`{flag name: value}` of FLAGS, None = not given)."""
-    given = {key: (f"--{flag.replace('_', '-')}", (flags or {}).get(flag)) for flag, key in FLAGS.items()}
-    values = check(SCHEMA, collect(SCHEMA, path=path, overrides=overrides, flags=given, mapping=mapping))
-    _check_together(values)
-    return values.nested()
-
-
-def build_config(user: dict[str, Any] | None = None, overrides: list[str] = ()) -> dict[str, Any]:
+def build_config(user: dict[str, Any] | None = None, overrides: Iterable[str] = ()) -> FitConfig:
     """The defaults <- a nested dict of settings <- `key=value` overrides, checked (for code and tests)."""
-    return load_config(None, overrides, mapping=user or {})
+    return load_settings(None, overrides, mapping=user or {})
+
+
+def load_config(path: str | Path | None, overrides: Iterable[str] = (), flags: dict[str, Any] | None = None,
+                mapping: dict[str, Any] | None = None) -> dict[str, Any]:
+    """`load_settings(...).to_dict()`: the nested-dict form pipeline/dagger.py still reads."""
+    return load_settings(path, overrides, flags, mapping).to_dict()

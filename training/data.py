@@ -21,6 +21,7 @@ import torch
 
 from storage import MixedStream, ShardStream, StorageError, StreamLoader
 from storage.manifest import load_all
+from training.config import DataConfig
 
 STREAM_STATE = "stream_state"  # batch key: the stream position once this batch is consumed
 
@@ -84,7 +85,7 @@ def dataset_identity(path: str | Path | list[str]) -> tuple[str, int | list[int]
 class ShardDataModule(L.LightningDataModule):
     """Batches of `data.batch_size` samples from the dataset folder(s) `data.path`."""
 
-    def __init__(self, data: dict[str, Any], seed: int, future_steps: int = 0) -> None:
+    def __init__(self, data: DataConfig, seed: int, future_steps: int = 0) -> None:
         """future_steps: the expert's next actions to label every row with (`loss.future_actions`)."""
         super().__init__()
         self.data = data
@@ -95,8 +96,8 @@ class ShardDataModule(L.LightningDataModule):
         self._train_loader: TrainLoader | None = None
 
     def _stream(self, split: str, epochs: int | None, paths: Any = None, seed_offset: int = 0) -> ShardStream:
-        return ShardStream(self.data["path"] if paths is None else paths, split=split, format=self.data["format"],
-                           shuffle_buffer=self.data["shuffle_buffer"], seed=self.seed + seed_offset, epochs=epochs,
+        return ShardStream(self.data.path if paths is None else paths, split=split, format=self.data.format,
+                           shuffle_buffer=self.data.shuffle_buffer, seed=self.seed + seed_offset, epochs=epochs,
                            future_steps=self.future_steps)
 
     def setup(self, stage: str) -> None:
@@ -107,7 +108,7 @@ class ShardDataModule(L.LightningDataModule):
         """The training split of every folder as one stream; but when some folders ask for a share
         of every batch (`pipeline relabel --share`, DDG) beside others that do not, those give
         that share of every batch and the others the rest (storage.MixedStream)."""
-        paths = self.data["path"] if isinstance(self.data["path"], list) else [self.data["path"]]
+        paths = self.data.path if isinstance(self.data.path, list) else [self.data.path]
         shares = batch_shares(paths)
         mixed = [path for path in paths if shares[path] is not None]
         plain = [path for path in paths if shares[path] is None]
@@ -127,12 +128,12 @@ class ShardDataModule(L.LightningDataModule):
             try:
                 self.val_stream = self._stream("val", epochs=1)
             except StorageError:
-                warnings.warn(f"{self.data['path']}: no validation shards; validation is skipped", stacklevel=2)
+                warnings.warn(f"{self.data.path}: no validation shards; validation is skipped", stacklevel=2)
         return self.val_stream
 
     def _loader_options(self) -> dict[str, Any]:
         on_gpu = self.trainer is not None and self.trainer.strategy.root_device.type == "cuda"
-        return {"batch_size": self.data["batch_size"], "num_workers": self.data["num_workers"],
+        return {"batch_size": self.data.batch_size, "num_workers": self.data.num_workers,
                 "pin_memory": on_gpu, "worker_init_fn": _ignore_stop_signals}
 
     def train_dataloader(self) -> TrainLoader:

@@ -12,10 +12,9 @@ from lightning.pytorch.strategies import Strategy
 from torchmetrics.classification import MulticlassAccuracy
 
 from mapf.grid import ACTION_NAMES
-from training.config import ModelConfig
+from training.config import LossConfig, ModelConfig, OptimConfig
 from training.model import NUM_ACTIONS, LCMAPF
 from training.versions import CHECKPOINT_KEY
-
 
 
 def warmup_cosine_lr(step: int, lr: float, min_lr: float, warmup_steps: int, decay_steps: int) -> float:
@@ -96,12 +95,17 @@ class _StepTally:
 class LCMAPFModule(L.LightningModule):
     """Trains `LCMAPF` on collated batches `{obs, action, adj, sample_ptr}` (storage.collate)."""
 
-    def __init__(self, config: dict[str, Any], metadata: dict[str, Any] | None = None) -> None:
+    def __init__(self, model: ModelConfig, optim: OptimConfig, loss: LossConfig, *, threads: int | None = None,
+                 compile: bool = False, metadata: dict[str, Any] | None = None) -> None:
+        """`threads`: torch CPU threads (None: torch's); `compile`: torch.compile the network;
+        `metadata`: what every checkpoint records (`training.versions.run_metadata`), its full
+        config also the logged hyperparameters."""
         super().__init__()
-        self.save_hyperparameters({"config": config})
-        self.config = config
         self.metadata = metadata or {}
-        self.model = LCMAPF(ModelConfig.from_dict(config["model"]))
+        self.save_hyperparameters({"config": self.metadata.get("config", {})})
+        self.optim, self.loss = optim, loss
+        self.threads, self.compile_model = threads, compile
+        self.model = LCMAPF(model)
         self.val_accuracy = MulticlassAccuracy(NUM_ACTIONS, average="micro")
         self.val_action_accuracy = MulticlassAccuracy(NUM_ACTIONS, average=None)
         self._tally = _StepTally()
@@ -109,11 +113,11 @@ class LCMAPFModule(L.LightningModule):
     def setup(self, stage: str) -> None:
         # Here rather than before fit: Lightning's DDP launchers set their own thread count as
         # they start (unless OMP_NUM_THREADS is set), and another count changes the float results.
-        if threads := self.config["trainer"]["threads"]:
-            torch.set_num_threads(threads)
+        if self.threads:
+            torch.set_num_threads(self.threads)
 
     def configure_model(self) -> None:
-        if self.config["trainer"]["compile"]:
+        if self.compile_model:
             # In place, so parameter names (and checkpoints) stay those of the plain model; the
             # number of agent rows changes every batch, hence dynamic shapes.
             self.model.compile(dynamic=True)
@@ -124,13 +128,12 @@ class LCMAPFModule(L.LightningModule):
     def _loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """The loss, and the logits of a_t after the last round (for the metrics)."""
         actions = batch["action"].long()
-        loss_config = self.config["loss"]
         per_round, features = self.model.communicate(self.model.encoder(batch["obs"].long()), batch["adj"])
-        if loss_config["every_round"]:
+        if self.loss.every_round:
             loss = torch.stack([F.cross_entropy(logits.float(), actions) for logits in per_round]).mean()
         else:
             loss = F.cross_entropy(per_round[-1].float(), actions)
-        weights = loss_config["future_actions"]
+        weights = self.loss.future_actions
         if len(weights) > 1:
             # The authors' multi-action loss, sum_h w_h CE_h / sum_h w_h over a_t, a_{t+1}, ...,
             # the sums over the heads with labels in this batch (a relabelled batch has none for
@@ -172,14 +175,13 @@ class LCMAPFModule(L.LightningModule):
         self.val_action_accuracy.reset()
 
     def configure_optimizers(self) -> dict[str, Any]:
-        optim = self.config["optim"]
+        optim = self.optim
         on_cuda = self.device.type == "cuda"
-        optimizer = torch.optim.AdamW(parameter_groups(self.model, optim["weight_decay"], optim["decay"]), lr=optim["lr"],
-                                      betas=tuple(optim["betas"]), fused=on_cuda)
+        optimizer = torch.optim.AdamW(parameter_groups(self.model, optim.weight_decay, optim.decay), lr=optim.lr,
+                                      betas=tuple(optim.betas), fused=on_cuda)
 
         def factor(step: int) -> float:
-            lr = warmup_cosine_lr(step, optim["lr"], optim["min_lr"], optim["warmup_steps"], optim["decay_steps"])
-            return lr / optim["lr"]
+            return warmup_cosine_lr(step, optim.lr, optim.min_lr, optim.warmup_steps, optim.decay_steps) / optim.lr
 
         scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

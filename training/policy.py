@@ -8,6 +8,7 @@ closed-loop check of `training fit`, `pipeline relabel`).
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from functools import lru_cache
 from pathlib import Path
@@ -173,9 +174,20 @@ class PolicyEpisode:
         return choose_actions(probabilities, rng, argmax)
 
 
+def load_checkpoint(path: str | Path, device: str = "cpu", compile: bool = False) -> Policy:
+    """The `Policy` of a checkpoint file (or `pretrained`), shared while the file's bytes stay the
+    same: every variant of a sweep plays one policy, compiled once; a file rewritten at the same
+    path loads anew (hashing costs a fraction of loading: 0.5 ms for the shipped 0.4 MB policy)."""
+    file = checkpoint_file(path)
+    digest = None
+    if file.is_file():  # else Policy.load says what is missing
+        with open(file, "rb") as handle:
+            digest = hashlib.file_digest(handle, "sha256").hexdigest()
+    return _load_policy(str(file), digest, str(device), compile)
+
+
 @lru_cache(maxsize=4)
-def load_checkpoint(path: str, device: str = "cpu", compile: bool = False) -> Policy:
-    """The `Policy` of a checkpoint (kept: every variant of a sweep shares it)."""
+def _load_policy(path: str, sha256: str | None, device: str, compile: bool) -> Policy:
     return Policy.load(path, device=device, compile=compile)
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import lightning as L
 
-import training.fit
+import training.fitting
 from training.cli import main
 
 
@@ -43,12 +43,12 @@ class RecordBatches(L.Callback):
 
 if __name__ == "__main__":
     folder, arguments = Path(sys.argv[1]), sys.argv[2:]
-    build_trainer = training.fit.build_trainer
+    build_trainer = training.fitting.build_trainer
 
-    def recording_trainer(plan: training.fit.FitPlan) -> L.Trainer:
+    def recording_trainer(plan: training.fitting.FitPlan) -> L.Trainer:
         trainer = build_trainer(plan)
         trainer.callbacks.append(RecordBatches(folder))
         return trainer
 
-    training.fit.build_trainer = recording_trainer
+    training.fitting.build_trainer = recording_trainer
     raise SystemExit(main(arguments))

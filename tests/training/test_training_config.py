@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from training.cli import main
-from training.config import ConfigError, ModelConfig, build_config, load_config
+from training.config import ConfigError, FitConfig, ModelConfig, build_config, load_settings
 from training_synthetic import tiny_model_config
 
 REPO = Path(__file__).resolve().parents[2]
@@ -90,18 +90,18 @@ def test_every_shipped_training_config_loads():
     configs = sorted((REPO / "configs" / "train").glob("*.yaml"))
     assert len(configs) >= 2
     for path in configs:
-        config = load_config(path)
-        assert ModelConfig.from_dict(config["model"]).to_dict() == config["model"]
-    assert load_config(REPO / "configs" / "train" / "lcmapf-3m.yaml")["model"] == ModelConfig().to_dict()
+        config = load_settings(path)
+        assert FitConfig.from_dict(config.to_dict()) == config  # the stored form reads back
+    assert load_settings(REPO / "configs" / "train" / "lcmapf-3m.yaml").model == ModelConfig()
 
 
 def test_defaults_and_derived_values():
     config = build_config({"trainer": {"max_steps": 70}}, ["optim.lr=1e-4", "optim.min_lr=1e-5"])
-    assert config["optim"]["decay_steps"] == 70  # None follows max_steps
-    assert config["optim"]["lr"] == 1e-4  # YAML 1.1 reads 1e-4 as a string: still a number
-    assert config["data"]["path"] == "data/default"
-    assert build_config(overrides=["data.path=a,b"])["data"]["path"] == ["a", "b"]
-    with pytest.raises(ConfigError, match="config:2: unknown setting 'optim.warmup' "):
+    assert config.optim.decay_steps == 70  # None follows max_steps
+    assert config.optim.lr == 1e-4  # YAML 1.1 reads 1e-4 as a string: still a number
+    assert config.data.path == "data/default"
+    assert build_config(overrides=["data.path=a,b"]).data.path == ["a", "b"]
+    with pytest.raises(ConfigError, match="settings:2: unknown setting 'optim.warmup' "):
         build_config({"optim": {"warmup": 3}})
     with pytest.raises(ConfigError, match="model.heads: must be at least 1, got 0"):
         ModelConfig(heads=0)

@@ -276,3 +276,37 @@ def test_a_stopped_run_names_how_to_continue_it(tmp_path):
     assert loop.endswith("continue: the same pipeline dagger command")
     assert "continue" not in ConsoleProgress(tmp_path / "last.ckpt", 0).summary(
         SimpleNamespace(global_step=10, max_steps=10, callback_metrics={}))
+
+
+def test_the_fit_function_returns_its_run_and_raises_typed_errors(dataset, tmp_path):
+    """`training.fit` (what a loop calls): a FitResult; on request a finished run is the result
+    instead of a new one; bad input raises instead of exiting; checkpoints and the logged
+    hyperparameters store the settings' plain dict form."""
+    from training.config import ConfigError, load_settings
+    from training.fitting import FitError, FitResult
+    from training.fitting import fit as fit_function  # `training.fit` (test_the_public_api_is_lazy)
+
+    config = write_config(tmp_path / "tiny.yaml", trainer={"max_steps": 2}, validation={"every_n_steps": 0})
+    runs = tmp_path / "runs"
+    result = fit_function(config, data=dataset, run_dir=runs)
+    version = runs / "tiny" / "version_0"
+    assert result == FitResult(version / "checkpoints" / "last.ckpt", version, 2, True)
+    settings = load_settings(config, flags={"data": str(dataset), "run_dir": str(runs)})
+    checkpoint = torch.load(result.checkpoint, weights_only=True)
+    assert checkpoint[CHECKPOINT_KEY]["config"] == checkpoint["hyper_parameters"]["config"] == settings.to_dict()
+    assert fit_function(settings, resume="auto", reuse_finished=True) == result
+    assert not (runs / "tiny" / "version_1").exists()
+    with pytest.raises(ConfigError, match="--max-steps: must be at least 1, got 0"):
+        fit_function(settings, max_steps=0)
+    with pytest.raises(FitError, match="no/such/folder"):
+        fit_function(settings, data="no/such/folder")
+
+
+def test_the_public_api_is_lazy():
+    """`import training` (and its command line) loads no torch; its names are the modules' own."""
+    code = ("import sys, training, training.cli; assert 'torch' not in sys.modules, 'torch imported'; "
+            "import training.fitting, training.policy, training.config; "
+            "assert training.fit is training.fitting.fit and training.Policy is training.policy.Policy; "
+            "assert training.FitConfig is training.config.FitConfig")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

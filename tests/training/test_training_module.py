@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from training.config import build_config
+from training.config import ClosedLoopConfig, FitConfig, build_config
 from training.model import LCMAPF
 from training.module import LCMAPFModule, parameter_groups, warmup_cosine_lr
 from training_synthetic import collate_samples, labelled_sample, tiny_model_config
@@ -41,7 +41,7 @@ def test_weight_decay_applies_to_matrices_only():
     assert any(p is model.encoder.blocks[0].attn.lambdas for p in plain["params"])
 
 
-def quick_config(**trainer) -> dict:
+def quick_config(**trainer) -> FitConfig:
     config = build_config({
         "model": tiny_model_config().to_dict(),
         "optim": {"lr": 1e-3, "min_lr": 1e-4, "warmup_steps": 5},
@@ -50,12 +50,17 @@ def quick_config(**trainer) -> dict:
     return config
 
 
-def run_trainer(config: dict, batches: list[dict], tmp_path, **trainer) -> tuple[L.Trainer, LCMAPFModule]:
-    module = LCMAPFModule(config)
-    fit = L.Trainer(max_steps=config["trainer"]["max_steps"], accelerator="cpu", devices=1, logger=False,
+def module_of(config: FitConfig) -> LCMAPFModule:
+    """The LightningModule of a run's settings: the model, optimiser and loss sections."""
+    return LCMAPFModule(config.model, config.optim, config.loss)
+
+
+def run_trainer(config: FitConfig, batches: list[dict], tmp_path, **trainer) -> tuple[L.Trainer, LCMAPFModule]:
+    module = module_of(config)
+    fit = L.Trainer(max_steps=config.trainer.max_steps, accelerator="cpu", devices=1, logger=False,
                     enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                    accumulate_grad_batches=config["trainer"]["accumulate_grad_batches"], gradient_clip_val=1.0,
-                    precision=config["trainer"]["precision"], default_root_dir=tmp_path, **trainer)
+                    accumulate_grad_batches=config.trainer.accumulate_grad_batches, gradient_clip_val=1.0,
+                    precision=config.trainer.precision, default_root_dir=tmp_path, **trainer)
     fit.fit(module, DataLoader(batches, batch_size=None, shuffle=False))
     return fit, module
 
@@ -78,7 +83,7 @@ def test_overfits_a_tiny_dataset_on_cpu(tmp_path):
     batches = [rule_batch(rng, [5, 7, 4]) for _ in range(4)]
     torch.manual_seed(0)
     config = quick_config(max_steps=30)
-    start_loss, start_accuracy = evaluate(LCMAPFModule(config), batches)
+    start_loss, start_accuracy = evaluate(module_of(config), batches)
     torch.manual_seed(0)
     _, module = run_trainer(config, batches, tmp_path)
     loss, accuracy = evaluate(module, batches)
@@ -104,7 +109,7 @@ def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, 
     from lightning.pytorch.loggers import Logger
 
     import training.callbacks
-    from training.fit import closed_loop_instances
+    from training.fitting import closed_loop_instances
     from training.policy import ModelPolicy
 
     class Recorder(Logger):
@@ -124,7 +129,7 @@ def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, 
         return 0.25
 
     monkeypatch.setattr(training.callbacks, "success_rate", success_rate)
-    settings = {"instances": 2, "map_type": "random", "agents": 4, "seed": 5}
+    settings = ClosedLoopConfig(instances=2, map_type="random", agents=4, seed=5)
     hook = training.callbacks.ClosedLoopSuccess(2, lambda: closed_loop_instances(settings), sample=sample)
     rng = np.random.default_rng(2)
     config = quick_config(max_steps=5)
@@ -132,7 +137,7 @@ def test_closed_loop_hook_calls_the_evaluation_function_every_k_steps(tmp_path, 
     fit = L.Trainer(max_steps=5, accelerator="cpu", logger=recorder, callbacks=[hook], enable_checkpointing=False,
                     enable_progress_bar=False, enable_model_summary=False, accumulate_grad_batches=2,
                     log_every_n_steps=100, default_root_dir=tmp_path)
-    fit.fit(LCMAPFModule(config), DataLoader([rule_batch(rng, [3, 4]) for _ in range(4)], batch_size=None))
+    fit.fit(module_of(config), DataLoader([rule_batch(rng, [3, 4]) for _ in range(4)], batch_size=None))
     assert calls == [(ModelPolicy, 2, sample), (ModelPolicy, 2, sample)]  # after optimizer steps 2 and 4
     assert [(step, m) for step, m in recorder.logged if tag in m] == [(2, {tag: 0.25}), (4, {tag: 0.25})]
     instance = closed_loop_instances(settings)[0]

@@ -11,8 +11,8 @@ import torch
 
 import mapf
 import tokenizer
-from training.config import load_config
-from training.fit import FitError, plan_fit
+from training.config import load_settings
+from training.fitting import FitError, plan_fit
 from training.model import LCMAPF
 from training.policy import ModelPolicy, Policy
 from training.versions import CHECKPOINT_KEY, neighbours_of
@@ -75,7 +75,7 @@ def test_fit_records_the_datasets_rule_and_refuses_folders_of_two_rules(tmp_path
     _set_rule(tmp_path / "authors", "manhattan")
 
     def metadata(*folders: str) -> dict:
-        config = load_config(None, [], {"data": ",".join(str(tmp_path / f) for f in folders),
+        config = load_settings(None, [], {"data": ",".join(str(tmp_path / f) for f in folders),
                                         "run_dir": str(tmp_path / "runs")})
         return plan_fit(config, None).metadata
 

@@ -245,7 +245,7 @@ def test_the_multi_action_loss_is_the_authors_weighted_mean():
     model = {k: v for k, v in tiny_model_config().to_dict().items() if k != "future_heads"}
     config = build_config({"model": model}, ["loss.future_actions=[4,2,1]"])
     torch.manual_seed(0)
-    module = LCMAPFModule(config)
+    module = LCMAPFModule(config.model, config.optim, config.loss)
     batch = random_batch(8, [5, 4])
     rows = batch["obs"].shape[0]
     batch["action"] = torch.randint(0, 5, (rows,))
@@ -264,8 +264,8 @@ def test_the_multi_action_loss_is_the_authors_weighted_mean():
 
 def test_future_actions_set_the_heads():
     config = build_config({}, ["loss.future_actions=[4,2,1]"])
-    assert config["model"]["future_heads"] == 2 and config["loss"]["future_actions"] == [4.0, 2.0, 1.0]
-    assert build_config({})["model"]["future_heads"] == 0
+    assert config.model.future_heads == 2 and config.loss.future_actions == [4.0, 2.0, 1.0]
+    assert build_config({}).model.future_heads == 0
     from mapf.config import ConfigError
 
     with pytest.raises(ConfigError, match="model.future_heads.*loss.future_actions"):
@@ -288,6 +288,9 @@ def test_the_model_reads_the_tokenizers_format():
     tokens, adjacency = tokenizer.tokenize(grid, starts, goals, tokenizer.empty_history(5))
     assert tokens.shape == (5, config.num_tokens) and adjacency.shape == (5, config.num_slots)
     assert int(tokens.max()) < config.vocab_size and (tokens[:, -1] == config.pad_token).all()
+    model = tiny_model()
+    assert model.encoder.token_embedding.num_embeddings == tokenizer.VOCAB_SIZE
+    assert model.encoder.slot_embedding.num_embeddings == tokenizer.NUM_SLOTS
     with torch.no_grad():
-        logits = tiny_model()(torch.from_numpy(tokens.astype(np.int64)), torch.from_numpy(adjacency.astype(np.int64)))
+        logits = model(torch.from_numpy(tokens.astype(np.int64)), torch.from_numpy(adjacency.astype(np.int64)))
     assert logits.shape == (5, mapf.NUM_ACTIONS)

@@ -114,3 +114,18 @@ def test_loading_a_missing_or_foreign_file_is_a_clear_error(tmp_path):
     torch.save({"state_dict": {}}, tmp_path / "bare.ckpt")
     with pytest.raises(IncompatibleCheckpoint, match="no 'lcmapf' metadata"):
         Policy.load(tmp_path / "bare.ckpt")
+
+
+def test_a_checkpoint_rewritten_at_the_same_path_loads_anew(tmp_path):
+    """load_checkpoint shares one Policy per file content: the same bytes give the same object,
+    new bytes under the old name (same size) the new network."""
+    path = tmp_path / "policy.ckpt"
+    tiny_policy().save(path)
+    first = training.policy.load_checkpoint(path)
+    assert training.policy.load_checkpoint(str(path)) is first
+    torch.manual_seed(1)
+    Policy(LCMAPF(tiny_model_config())).save(path)
+    second = training.policy.load_checkpoint(path)
+    saved = Policy.load(path).model.state_dict()
+    assert all(torch.equal(saved[k], v) for k, v in second.model.state_dict().items())
+    assert not all(torch.equal(saved[k], v) for k, v in first.model.state_dict().items())

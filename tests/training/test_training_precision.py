@@ -12,7 +12,7 @@ import yaml
 
 from training import precision
 from training.cli import main
-from training.config import build_config, load_config
+from training.config import build_config, load_settings
 from training.precision import choose_precision, cpu_flags, device_of, native_bf16, resolve_precision
 from training_synthetic import tiny_model_config
 
@@ -89,8 +89,8 @@ def test_resolve_prints_the_choice_and_the_warning(capsys, monkeypatch):
 
 
 def test_auto_is_the_default_and_the_paper_config_uses_it():
-    assert build_config()["trainer"]["precision"] == "auto"
-    assert load_config(REPO / "configs" / "train" / "lcmapf-3m.yaml")["trainer"]["precision"] == "auto"
+    assert build_config().trainer.precision == "auto"
+    assert load_settings(REPO / "configs" / "train" / "lcmapf-3m.yaml").trainer.precision == "auto"
 
 
 def test_fit_prints_its_precision_in_the_first_lines(capsys, tmp_path, dataset):

@@ -11,8 +11,8 @@ import torch
 import yaml
 
 from training.cli import main
-from training.config import load_config
-from training.fit import plan_fit
+from training.config import load_settings
+from training.fitting import plan_fit
 from training.versions import CHECKPOINT_KEY
 from training_synthetic import tiny_model_config, write_dataset
 
@@ -36,7 +36,7 @@ def runs(tmp_path_factory) -> tuple[Path, Path, Path]:
 
 
 def auto_target(config: Path, data: Path, run_dir: Path, *overrides: str):
-    settings = load_config(config, list(overrides), {"data": str(data), "run_dir": str(run_dir)})
+    settings = load_settings(config, list(overrides), {"data": str(data), "run_dir": str(run_dir)})
     return plan_fit(settings, "auto").target
 
 
@@ -97,9 +97,9 @@ def test_the_choice_is_printed(runs, capsys):
 def test_a_resume_that_changes_the_schedule_says_so(runs, capsys):
     config, data, run_dir = runs
     last = run_dir / "tiny" / "version_0" / "checkpoints" / "last.ckpt"
-    settings = load_config(config, [], {"data": str(data), "run_dir": str(run_dir), "max_steps": 4})
+    settings = load_settings(config, [], {"data": str(data), "run_dir": str(run_dir), "max_steps": 4})
     capsys.readouterr()
     plan_fit(settings, str(last))  # decay_steps follows max_steps: 2 -> 4
     assert "warning: resuming with another learning-rate schedule (optim.decay_steps 2 -> 4)" in capsys.readouterr().err
-    plan_fit(load_config(config, [], {"data": str(data), "run_dir": str(run_dir)}), str(last))
+    plan_fit(load_settings(config, [], {"data": str(data), "run_dir": str(run_dir)}), str(last))
     assert "warning" not in capsys.readouterr().err

@@ -9,10 +9,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from tokenizer.vocab import NUM_SLOTS, NUM_TOKENS, PAD, SLOT_TOKENS, WINDOW_CELLS
 from training.config import ModelConfig
-
-PAD = 66
-NUM_SLOTS = 13
 
 
 def tiny_model_config(**changes) -> ModelConfig:
@@ -43,15 +41,15 @@ def random_sample(rng: np.random.Generator, agents: int) -> tuple[np.ndarray, np
     Self first, then distinct other agents; a slot's 10 tokens are `!` exactly when it is empty,
     as the tokenizer writes them.
     """
-    obs = np.full((agents, 256), PAD, dtype=np.uint8)
-    obs[:, :121] = rng.integers(0, 44, size=(agents, 121))
+    obs = np.full((agents, NUM_TOKENS), PAD, dtype=np.uint8)
+    obs[:, :WINDOW_CELLS] = rng.integers(0, 44, size=(agents, WINDOW_CELLS))
     adj = np.full((agents, NUM_SLOTS), -1, dtype=np.int16)
     for u in range(agents):
         others = rng.permutation(np.delete(np.arange(agents), u))
         count = rng.integers(0, min(NUM_SLOTS - 1, agents - 1) + 1)
         adj[u, 0], adj[u, 1 : 1 + count] = u, others[:count]
         filled = 1 + count
-        obs[u, 121 : 121 + 10 * filled] = rng.integers(0, 66, size=10 * filled)
+        obs[u, WINDOW_CELLS : WINDOW_CELLS + SLOT_TOKENS * filled] = rng.integers(0, PAD, size=SLOT_TOKENS * filled)
     return obs, adj
 
 
