@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
@@ -188,6 +189,36 @@ def _sections(schema: Mapping[str, Setting]) -> set[str]:
     return {key.rsplit(".", i)[0] for key in schema for i in range(1, key.count(".") + 1)}
 
 
+# The configs that ship with the package: the repository's configs/, which a wheel carries as
+# mapf/configs/ (pyproject.toml), one folder per command ("generate", "train", "eval", "scale",
+# "dagger"), so that `--config quick` works from any folder.
+PACKAGED = "mapf.configs"
+
+
+def packaged_names(kind: str) -> list[str]:
+    """The names of the packaged configs of `kind` (`quick` for configs/train/quick.yaml)."""
+    folder = resources.files(PACKAGED).joinpath(kind)
+    return sorted(entry.name.removesuffix(".yaml") for entry in folder.iterdir() if entry.name.endswith(".yaml"))
+
+
+def config_file(given: str | Path, kind: str) -> Path:
+    """The file a `--config` names: an existing path as given; else a packaged config, by name
+    (`quick`: kind's folder) or by its path in the repository (`configs/train/quick.yaml`, as the
+    dagger configs name their fit's), so that both work outside it; an unknown name is one line
+    listing the known ones. Any other path is returned as given (`read_file` names it missing)."""
+    path = Path(given)
+    if path.exists() or len(path.parts) > 1 and path.parts[0] != "configs":
+        return path
+    parts = (kind, f"{path.name}.yaml") if len(path.parts) == 1 else path.parts[1:]
+    entry = resources.files(PACKAGED)
+    for part in parts:
+        entry = entry.joinpath(part)  # one part at a time: Python 3.11's joinpath of a multiplexed folder
+    if not entry.is_file():
+        raise ConfigError(f"{given}: no such file, nor a packaged {kind} config "
+                          f"(known: {', '.join(packaged_names(kind))})")
+    return Path(str(entry))
+
+
 def read_file(path: str | Path, schema: Mapping[str, Setting],
               renamed: Mapping[str, str] = {}) -> tuple[dict[str, Any], dict[str, int]]:
     """The file's values by dotted key, and the line of each; unknown keys and bad YAML raise
@@ -299,15 +330,18 @@ class Values(Mapping[str, Any]):
 
 def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None, overrides: Iterable[str] = (),
             flags: Mapping[str, tuple[str, Any]] | None = None, mapping: Mapping[str, Any] | None = None,
-            where: str = "settings", renamed: Mapping[str, str] = {}) -> Values:
+            where: str = "settings", renamed: Mapping[str, str] = {}, kind: str | None = None) -> Values:
     """The raw values, unchecked: defaults <- file (or a nested `mapping` of the same keys, from
     code, its values' origins named `where`) <- `--set` <- flags (`{key: (flag, value)}`, a value
     of None meaning "not given"). `check` converts them; a command may adjust raw values in
     between (e.g. one of two alternatives replacing the other). A key in `renamed` (old -> new)
-    is refused with one line naming its new key."""
+    is refused with one line naming its new key. With `kind`, `path` may name a packaged config
+    of that kind (`config_file`)."""
     values = {key: setting.default for key, setting in schema.items()}
     origins = {key: f"default {key}" for key in schema}
     given: dict[str, str] = {}
+    if path is not None and kind is not None:
+        path = config_file(path, kind)
     if path is not None or mapping is not None:
         source = str(path) if mapping is None else where
         file_values, lines = (read_file(path, schema, renamed) if mapping is None else

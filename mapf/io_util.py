@@ -43,14 +43,26 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
-def source_commit(root: Path) -> str:
-    """Short hash of the commit checked out at `root`, or "unknown" outside a git checkout
-    (an installed wheel)."""
+def _git(root: Path, *args: str) -> str | None:
+    """`git ARGS` run at `root`: its output, or None (no git, not a checkout)."""
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=root).stdout.strip() or "unknown"
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                              cwd=root).stdout.strip() or None
     except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+        return None
+
+
+def source_commit(root: Path) -> str:
+    """Short hash of the commit checked out at `root`, or "unknown" outside a git checkout."""
+    return _git(root, "rev-parse", "--short", "HEAD") or "unknown"
+
+
+def package_commit() -> str | None:
+    """Short hash of the checkout these packages are imported from (an editable install), or None
+    for an installed wheel, also one in a virtualenv inside some other checkout."""
+    root = Path(__file__).resolve().parents[1]  # above mapf/: a checkout's top, or site-packages
+    top = _git(root, "rev-parse", "--show-toplevel")
+    return _git(root, "rev-parse", "--short", "HEAD") if top and Path(top).resolve() == root else None
 
 
 def package_version() -> str:

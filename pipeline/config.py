@@ -160,12 +160,12 @@ def load_config(path: str | Path | None = None, flags: Mapping[str, Any] | None 
                 overrides: Iterable[str] = ()) -> tuple[GenerateConfig, frozenset[str]]:
     """The checked config, and the names of the settings given (by the file, `--set` or a flag)."""
     given_flags = {name: (_flag(name), value) for name, value in (flags or {}).items() if name in FIELD_NAMES}
-    values = collect(SCHEMA, path=path, overrides=overrides, flags=given_flags)
+    values = collect(SCHEMA, path=path, overrides=overrides, flags=given_flags, kind="generate")
     for pair in ALTERNATIVES:
         _keep_one_of(pair, values)
     # A mix follows --maps: keep the file's weights only if --maps names the same map types.
     if values.given.get("maps") in ("flag", "set") and "mix" not in values.given:
-        base = collect(SCHEMA, path=path)
+        base = collect(SCHEMA, path=path, kind="generate")
         values.replace("mix", _mix_for_new_maps(values, base["maps"], base["mix"], base.origin("mix")))
     config = GenerateConfig(**check(SCHEMA, values))
     _check_together(config, values)

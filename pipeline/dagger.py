@@ -44,12 +44,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, TextIO
 
 import mapf
-from mapf.config import (ConfigError, Setting, Values, boolean, choice, integer, list_of, number, resolve,
-                         text)
+from mapf.config import (ConfigError, Setting, Values, boolean, choice, config_file, integer, list_of, number,
+                         resolve, text)
 from mapf import faults
-from mapf.io_util import atomic_write_text, output_folder_problem, package_version, source_commit
+from mapf.io_util import atomic_write_text, output_folder_problem, package_commit, package_version
 
-REPO = Path(__file__).resolve().parents[1]
 MODES = ("aggregate", "fine_tune")
 STATE = "dagger.json"
 POLICY = "policy.ckpt"
@@ -179,7 +178,7 @@ def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> 
     """Every setting and every stage's config checked (one-line ConfigError), nothing done."""
     from pipeline.config import load_config as load_generate
 
-    values = resolve(SCHEMA, path=path, overrides=overrides,
+    values = resolve(SCHEMA, path=path, kind="dagger", overrides=overrides,
                      flags={key: (f"--{key}", value) for key, value in flags.items()})
     out = Path(values["out"])
     problem = output_folder_problem(out, values.origin("out"), STATE)
@@ -243,12 +242,11 @@ def _file_sha256(path: Path) -> str:
 
 
 def _train_config_path(values: Values) -> Path:
-    """`train.config` as given, else relative to the repository (the default ships in configs/)."""
-    given = Path(values["train.config"])
-    for candidate in (given, REPO / given):
-        if candidate.is_file():
-            return candidate
-    raise values.error("train.config", f"{given}: no such training config")
+    """`train.config`: a file, or a packaged training config (`quick`, `configs/train/quick.yaml`)."""
+    try:
+        return config_file(values["train.config"], "train")
+    except ConfigError as error:
+        raise values.error("train.config", str(error)) from None
 
 
 def fit_config(plan: Plan, k: int, data: list[str], init_from: str | None) -> dict[str, Any]:
@@ -364,7 +362,7 @@ class Loop:
 
         out = self.plan.out
         Policy.load(result["chosen"]).save(out / POLICY)  # an atomic write
-        recipe = {"commit": source_commit(REPO), "package_version": package_version(),
+        recipe = {"commit": package_commit(), "package_version": package_version(),
                   "identity": self.state["identity"], "settings": self.state["settings"],
                   "held_out": {key: self.plan[f"select.{key}"] for key in
                                ("map_types", "agents", "instances", "seed", "sample", "max_episode_steps")},

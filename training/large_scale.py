@@ -187,7 +187,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     episode runs."""
     flags = {key: (flag, getattr(args, key, None)) for key, flag in FLAGS.items()}
     values = config.resolve(SCHEMA, path=getattr(args, "config", None), overrides=getattr(args, "overrides", []),
-                            flags=flags)
+                            flags=flags, kind="scale")
     check_device(values)
     out = Path(values["out"])
     if out.exists() and not out.is_dir():

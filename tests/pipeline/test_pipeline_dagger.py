@@ -39,7 +39,7 @@ def expert_data(tmp_path_factory) -> Path:
     (["--set", "expert.data=/nonexistent"], "--set expert.data: not a dataset"),
     (["--set", 'relabel.set=["agents=0"]'], "--set relabel.set: --set agents: must be at least 1, got 0"),
     (["--set", 'train.set=["optim.lr=fast"]'], "--set train.set: --set optim.lr: expected a number, got 'fast'"),
-    (["--set", "train.config=absent.yaml"], "--set train.config: absent.yaml: no such training config"),
+    (["--set", "train.config=absent.yaml"], "--set train.config: absent.yaml: no such file, nor a packaged train config"),
     (["--set", "relabel.stuck=9"], "--set relabel.stuck: must be at most 5, got 9"),
     (["--set", "init.checkpoint=/nonexistent.ckpt"], "--set init.checkpoint: /nonexistent.ckpt: no such checkpoint"),
     (["--set", "round.window=2"], "--set round.window: applies to round.mode fine_tune"),
