@@ -1,7 +1,8 @@
 """Helpers shared by the benchmark scripts: the machine, the commit, and the JSON result file.
 
 The scripts run as `python bench/<name>.py`; they put this folder on `sys.path` and
-`import benchlib`.
+`import benchlib`. So no script is named after a package (`bench/pipeline.py` would be
+`pipeline` there, and in Ray's workers, under an installed wheel): `<package>_bench.py`.
 """
 
 from __future__ import annotations

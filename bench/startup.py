@@ -31,6 +31,7 @@ COMMANDS = {
     "training evaluate --comm-rounds 0 (usage error)": ["training.cli", "evaluate", "--policy", "greedy",
                                                         "--comm-rounds", "0"],
     "training scale --help": ["training.cli", "scale", "--help"],
+    "training scale --size 3 (usage error)": ["training.cli", "scale", "--size", "3"],
 }
 
 

@@ -20,7 +20,7 @@ MODES = ("pibt", "lacam", "lacam*")
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """The switches of lacam3's engineering; the defaults are what bench/expert.py found best.
+    """The switches of lacam3's engineering; the defaults are what bench/expert_bench.py found best.
 
     swap: PIBT's swap technique (agents facing each other in a corridor pass at a branch).
     pibt_runs: Monte-Carlo configuration generation, PIBT runs per expansion (best f kept).
@@ -39,7 +39,7 @@ class SolverOptions:
         rest continues the LaCAM* search).
     soc_first: False (default): the refiner minimises (sum of loss, SoC), the objective of
         docs/design.md 4 and lacam3's order; True: (SoC, sum of loss), which measured 1.9% lower SoC
-        for 0.9% higher sum of loss (random 20x20, 64 agents, 1 s; bench/expert.py, 2026-12-15). The LaCAM*
+        for 0.9% higher sum of loss (random 20x20, 64 agents, 1 s; bench/expert_bench.py, 2026-12-15). The LaCAM*
         search always minimises sum of loss, and a plan it proves optimal is the one returned
         (`optimal` describes it).
     """

@@ -1,24 +1,13 @@
 """The benchmark helpers: the machine line (what tells two CPUs of one model name apart) and the
 verdicts against issue 16's targets (met or missed, by the right factor)."""
 
-import importlib.util
 import sys
 from pathlib import Path
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-sys.path.insert(0, str(BENCH))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import benchlib  # noqa: E402
-
-
-def load_script(name: str):
-    """bench/<name>.py under another module name: `pipeline` and `storage` are the packages."""
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-bench_pipeline, bench_storage = load_script("pipeline"), load_script("storage")
+import pipeline_bench as bench_pipeline  # noqa: E402
+import storage_bench as bench_storage  # noqa: E402
 
 
 def test_against_target_names_the_factor_past_or_short_of_it():

@@ -1,6 +1,6 @@
 """What a wheel needs beyond the code: configs/ travels inside it (mapf/configs/) and `--config`
 finds a packaged config by name or by its repository path from any folder; an unknown name is one
-line with the known ones. (.ci/wheel_check builds the wheel,
+line with the known ones; no bench script shadows a package. (.ci/wheel_check builds the wheel,
 installs it elsewhere and runs the commands.)"""
 
 from __future__ import annotations
@@ -74,3 +74,9 @@ def test_the_wheel_carries_configs_inside_mapf_and_every_package():
     packages = {path.parent.name for path in REPO.glob("*/__init__.py")}
     assert WHEEL_PACKAGES == {**{name: name for name in packages}, "mapf/configs": "configs"}
 
+
+def test_no_bench_script_shadows_a_package():
+    # `python bench/X.py` puts bench/ first on sys.path, also for Ray's workers: a bench/pipeline.py
+    # is `pipeline` there, as soon as the package is not an editable install's.
+    packages = {name for name in WHEEL_PACKAGES if "/" not in name}
+    assert not packages & {path.stem for path in (REPO / "bench").glob("*.py")}

@@ -1,5 +1,5 @@
 // What the caller chooses: the mode, the budget, and the switches of lacam3's engineering
-// (defaults are what the benchmark found best; bench/expert.py measures each one).
+// (defaults are what the benchmark found best; bench/expert_bench.py measures each one).
 #pragma once
 
 #include <cstdint>

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import training.large_scale as large_scale
+import training.large_scale_play as large_scale_play
 from mapf import config
 from training.cli import main
 
@@ -85,13 +86,13 @@ def test_an_interrupted_run_resumes_per_episode(tmp_path, capsys, monkeypatch):
         played.append(cell)
         return real(settings, cell)
 
-    real = large_scale.play_cell
-    monkeypatch.setattr(large_scale, "play_cell", interrupted)
+    real = large_scale_play.play_cell
+    monkeypatch.setattr(large_scale_play, "play_cell", interrupted)
     fresh = tmp_path / "fresh"
     assert scale(fresh) == large_scale.EXIT_INTERRUPTED
     assert "interrupted: 1 of 4 episodes are in" in capsys.readouterr().err
     assert len(rows(fresh)) == 1
-    monkeypatch.setattr(large_scale, "play_cell", real)
+    monkeypatch.setattr(large_scale_play, "play_cell", real)
     assert scale(fresh) == 0
     assert [r["SoC"] for r in rows(fresh)] == [r["SoC"] for r in complete]
 

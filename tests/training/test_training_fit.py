@@ -303,8 +303,9 @@ def test_the_fit_function_returns_its_run_and_raises_typed_errors(dataset, tmp_p
 
 
 def test_the_public_api_is_lazy():
-    """`import training` (and its command line) loads no torch; its names are the modules' own."""
-    code = ("import sys, training, training.cli; assert 'torch' not in sys.modules, 'torch imported'; "
+    """`import training` (and its commands' arguments) loads no torch; its names are the modules' own."""
+    code = ("import sys, training, training.cli, training.large_scale; "
+            "assert 'torch' not in sys.modules, 'torch imported'; "
             "import training.fitting, training.policy, training.config; "
             "assert training.fit is training.fitting.fit and training.Policy is training.policy.Policy; "
             "assert training.FitConfig is training.config.FitConfig")

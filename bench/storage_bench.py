@@ -1,6 +1,6 @@
 """Storage benchmark: bytes per agent row, write rate, read rate into collated batches.
 
-    python bench/storage.py [--instances 400] [--shards 4] [--epochs 4] [--seed 0]
+    python bench/storage_bench.py [--instances 400] [--shards 4] [--epochs 4] [--seed 0]
                             [--datasets DIR,DIR,...]
 
 Rows come from bench/storage_rows.py: the real tokenizer on generated maps and instances,

@@ -1,6 +1,6 @@
 """Tokenizer throughput: observations per second on one core, and per-step time on large maps.
 
-    .venv/bin/python bench/tokenizer.py [--quick]
+    .venv/bin/python bench/tokenizer_bench.py [--quick]
 
 Cases (issue 4): 21x21 maps with 20% obstacles and 64 agents -- per-step calls on a warm
 context, the trajectory call on a warm and on a fresh context (what the pipeline does once

@@ -8,9 +8,9 @@ the lower bound) and where the worker time went. Then the expert's quality at ea
 the reference instances of docs/design.md 10 (random 20x20, 20% obstacles, 64 agents;
 lacam3 at 1 s: sum of loss ~1030 over a lower bound of 934, a ratio of ~1.10).
 
-    python bench/pipeline.py                      # the default dataset (4096 samples, 10000 iterations); 1 and 2 workers
-    python bench/pipeline.py --budgets 3000,10000,1s --samples 3072
-    python bench/pipeline.py --config configs/generate/lcmapf.yaml --budgets 1000,3000,10000 --workers 1   # the LC-MAPF recipe (20% wait cap)
+    python bench/pipeline_bench.py                      # the default dataset (4096 samples, 10000 iterations); 1 and 2 workers
+    python bench/pipeline_bench.py --budgets 3000,10000,1s --samples 3072
+    python bench/pipeline_bench.py --config configs/generate/lcmapf.yaml --budgets 1000,3000,10000 --workers 1   # the LC-MAPF recipe (20% wait cap)
 
 A budget is a number of planner iterations (deterministic) or seconds with an `s`.
 Prints a table and writes bench/results/pipeline.json (machine, date, commit).

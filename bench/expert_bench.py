@@ -1,8 +1,8 @@
 """Benchmark of the expert (LaCAM*/PIBT): quality against lower bounds, time to a first plan,
 what each engineering feature buys, and large instances.
 
-    python bench/expert.py                 # full run, several minutes
-    python bench/expert.py --quick         # a smoke run: few seeds, short budgets
+    python bench/expert_bench.py                 # full run, several minutes
+    python bench/expert_bench.py --quick         # a smoke run: few seeds, short budgets
 
 Prints markdown tables and writes bench/results/expert.json (machine, date, commit, rows).
 Budgets are wall clock on a shared machine: each row also reports the CPU share the solver got
@@ -141,7 +141,7 @@ FIRST_SOLUTION_ABLATIONS: dict[str, dict] = {
 
 def large(num_agents: int, budget: float) -> dict:
     """One large instance in a fresh process, so its peak memory is its own."""
-    code = ("import json,sys,time,resource; sys.path.insert(0, %r); import bench.expert as b; "
+    code = ("import json,sys,time,resource; sys.path.insert(0, %r); import bench.expert_bench as b; "
             "print(json.dumps(b.large_here(%d, %r)))" % (str(REPO), num_agents, budget))
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
