@@ -26,7 +26,6 @@ from typing import Any, Sequence
 import numpy as np
 
 from evaluation.episode import HISTORIES
-from evaluation.settings import EvaluationInputError
 from mapf import config
 from mapf.cli_util import fail
 from tokenizer.vocab import NEIGHBOUR_RULES
@@ -171,7 +170,7 @@ def main(args: argparse.Namespace) -> int:
         from training.large_scale_play import prepare, run
 
         settings = prepare(values)
-    except (EvaluationInputError, config.ConfigError) as error:
+    except config.ConfigError as error:
         fail("; ".join(line.strip() for line in str(error).splitlines() if line.strip()))
     try:
         run(settings)

@@ -67,7 +67,7 @@ def _seed(*words: int) -> int:
 
 def make_cells(values: config.Values) -> list[Cell]:
     """Every episode, density by density; one map per (density, index), shared by the agent
-    counts. Raises ConfigError or EvaluationInputError when the agents do not fit on a map."""
+    counts. Raises ConfigError when the agents do not fit on a map."""
     size, cells = values["size"], []
     for density in values["densities"]:
         free = size * size - int(size * size * density)
@@ -82,7 +82,7 @@ def make_cells(values: config.Values) -> list[Cell]:
                 try:
                     starts, goals = mapf.sample_instance(grid, agents, _seed(map_seed, agents))
                 except ValueError as error:
-                    raise EvaluationInputError(f"{size}x{size} map with {density:.0%} obstacles: {error}") from None
+                    raise values.error("agents", f"{size}x{size} map with {density:.0%} obstacles: {error}") from None
                 name = f"random-{size}-{permille:03d}-{index}"
                 instance = mapf.Instance(grid, starts, goals, max_episode_steps=values["max_steps"], suite=SUITE,
                                          scenario=f"{name}-{agents}", map_name=name)
@@ -107,7 +107,10 @@ def prepare(values: config.Values) -> Settings:
     out = Path(values["out"])
     if out.exists() and not out.is_dir():
         raise values.error("out", f"{out} exists and is not a folder")
-    read_episodes(out / EPISODES_FILE)  # a damaged file fails here, not after the first episode
+    try:
+        read_episodes(out / EPISODES_FILE)  # a damaged file fails here, not after the first episode
+    except EvaluationInputError as error:
+        raise values.error("out", str(error)) from None
     checkpoint = checkpoint_file(values["checkpoint"]).resolve()
     if not checkpoint.is_file():
         raise values.error("checkpoint", f"{checkpoint}: checkpoint not found")
@@ -116,7 +119,7 @@ def prepare(values: config.Values) -> Settings:
         policy = TimedPolicy.load(checkpoint, device=values["device"], bf16=values["bf16"],
                                   compile=values["compile"])
     except Exception as error:  # any failure to load means: not a usable checkpoint
-        raise EvaluationInputError(checkpoint_problem(str(checkpoint), error)) from None
+        raise values.error("checkpoint", checkpoint_problem(str(checkpoint), error)) from None
     with open(checkpoint, "rb") as file:
         sha256 = hashlib.file_digest(file, "sha256").hexdigest()
     return Settings(values, checkpoint, sha256, policy, make_cells(values), out)
