@@ -2,6 +2,9 @@
 (`fit`, `evaluate`: the `evaluation` package with the trained policy, `scale`).
 
 The public API, what other packages use: `Policy` (a trained network acting for every agent),
+`load_checkpoint` (the Policy of a checkpoint file, shared while its content is unchanged),
+`checkpoint_file` (the file a user's `--checkpoint` names: a path or `pretrained`),
+`ModelPolicy` and `build_model_policy` (a Policy played in evaluation's episode loop);
 `fit(...)` (`training fit` as a function: returns a `FitResult`; raises `ConfigError`,
 `FitError` or `FitStopped`), `FitConfig` and `load_settings` (its checked settings).
 
@@ -15,7 +18,8 @@ from typing import Any
 
 # Every public name and the module that defines it.
 _HOMES = {
-    "Policy": "policy",
+    "Policy": "policy", "ModelPolicy": "policy", "load_checkpoint": "policy",
+    "build_model_policy": "support", "checkpoint_file": "support",  # without torch
     "fit": "fitting", "FitResult": "fitting", "FitError": "fitting", "FitStopped": "fitting",
     "ConfigError": "config", "FitConfig": "config", "load_settings": "config",
 }

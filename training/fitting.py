@@ -256,8 +256,14 @@ def fit(config: FitConfig | str | Path | None = None, *, overrides: Iterable[str
         print(f"run folder: {done.parent.parent} (finished earlier: {done.name})")
         return FitResult(done, done.parent.parent, int(read_checkpoint(done)["global_step"]), True)
     print(_run_folder_line(target))
+    steps = _train(plan).global_step
+    return FitResult(target.last_checkpoint, target.version_dir, steps, steps >= settings.trainer.max_steps)
+
+
+def _train(plan: FitPlan) -> L.Trainer:
+    """`run_fit`, with the faults that stop training once it began raised as `FitStopped`."""
     try:
-        trainer = run_fit(plan)
+        return run_fit(plan)
     except ShardError as error:
         # A shard damaged after it was written (its checksum, checked as it is read): stop rather
         # than train on it. In a loader worker torch re-raises it with the worker's traceback
@@ -272,8 +278,6 @@ def fit(config: FitConfig | str | Path | None = None, *, overrides: Iterable[str
         # Checkpoints are atomic (training.checkpoint_io): the one being written is dropped whole.
         raise FitStopped(f"{error}; training stopped, the checkpoints written before are whole: free space and "
                          f"run {plan.continue_hint}") from None
-    steps = trainer.global_step
-    return FitResult(target.last_checkpoint, target.version_dir, steps, steps >= settings.trainer.max_steps)
 
 
 def _run_folder_line(target: RunTarget) -> str:

@@ -308,6 +308,7 @@ def test_the_public_api_is_lazy():
             "assert 'torch' not in sys.modules, 'torch imported'; "
             "import training.fitting, training.policy, training.config; "
             "assert training.fit is training.fitting.fit and training.Policy is training.policy.Policy; "
-            "assert training.FitConfig is training.config.FitConfig")
+            "assert training.FitConfig is training.config.FitConfig; "
+            "assert all(getattr(training, name) for name in training.__all__)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
