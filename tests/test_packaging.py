@@ -1,16 +1,19 @@
 """What a wheel needs beyond the code: configs/ travels inside it (mapf/configs/) and `--config`
 finds a packaged config by name or by its repository path from any folder; an unknown name is one
-line with the known ones; no bench script shadows a package. (.ci/wheel_check builds the wheel,
-installs it elsewhere and runs the commands.)"""
+line with the known ones; no bench script shadows a package; a wheel records no commit, not even
+one of a checkout it is installed in. (.ci/wheel_check builds the wheel, installs it elsewhere and
+runs the commands.)"""
 
 from __future__ import annotations
 
 import importlib
+import subprocess
 import tomllib
 from pathlib import Path
 
 import pytest
 
+from mapf import io_util
 from mapf.config import ConfigError, config_file, packaged_names
 
 REPO = Path(__file__).resolve().parents[1]
@@ -80,3 +83,15 @@ def test_no_bench_script_shadows_a_package():
     # is `pipeline` there, as soon as the package is not an editable install's.
     packages = {name for name in WHEEL_PACKAGES if "/" not in name}
     assert not packages & {path.stem for path in (REPO / "bench").glob("*.py")}
+
+
+def test_the_commit_is_recorded_only_from_a_checkout_of_the_packages(tmp_path, monkeypatch):
+    assert (io_util.package_commit() or "unknown") == io_util.source_commit(REPO)  # this (editable) checkout
+    other = tmp_path / "project"  # a wheel in a virtualenv inside some other checkout: not its commit
+    site = other / ".venv" / "lib" / "site-packages"
+    (site / "mapf").mkdir(parents=True)
+    git = ["git", "-C", str(other), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "other"], check=True)
+    monkeypatch.setattr(io_util, "__file__", str(site / "mapf" / "io_util.py"))
+    assert io_util.package_commit() is None
