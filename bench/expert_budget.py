@@ -6,7 +6,7 @@ its labels, not by plan cost alone).
         --set rounds=2 --workers 2 --threads 2          # the CPU recipe, two rounds: hours per budget
     python bench/expert_budget.py --budgets 300,1000    # the small embedded loop: minutes per budget
 
-Every loop is `pipeline dagger` of --config with its --set overrides and `max_iterations=B` in
+Every loop is `pipeline dagger` of --config with its --set overrides and `expert.max_iterations: B` in
 both the expert data's and the relabelling's generate settings; loop B lives in
 OUT/iterations-B and resumes like the command does (re-run the same command after a kill:
 finished loops and stages are read back, so the study can span sessions). Then each loop's
@@ -28,26 +28,26 @@ import benchlib  # noqa: E402
 import held_out  # noqa: E402
 from mapf.config import ConfigError, resolve  # noqa: E402
 from pipeline import dagger  # noqa: E402
+from pipeline.dagger_settings import RENAMED  # noqa: E402
 from storage import Manifest  # noqa: E402
 
-BUDGET_KEY = "max_iterations"
+BUDGET_KEY = "expert.max_iterations"
 
 
-def with_budget(overrides: list[str], budget: int) -> list[str]:
-    """A generate override list with its expert budget set to `budget` iterations (any
-    iteration or time budget it named is replaced)."""
-    kept = [item for item in overrides if item.split("=", 1)[0] not in (BUDGET_KEY, "time_limit")]
-    return [*kept, f"{BUDGET_KEY}={budget}"]
+def with_budget(settings: dict, budget: int) -> dict:
+    """A stage's generate settings with the expert's budget set to `budget` iterations (any
+    iteration or time budget they named is replaced)."""
+    kept = {key: value for key, value in settings.items() if key not in (BUDGET_KEY, "expert.time_limit")}
+    return {**kept, BUDGET_KEY: budget}
 
 
 def loop_plan(config: str | None, overrides: list[str], budget: int, out: Path, flags: dict) -> dagger.Plan:
     # The loop's settings alone (no Plan: that would check the config's own `out` folder)
-    base = resolve(dagger.SCHEMA, path=config, overrides=overrides)
+    base = resolve(dagger.SCHEMA, path=config, overrides=overrides, renamed=RENAMED)
     if base["expert.data"] is not None or base["init.checkpoint"] is not None:
         raise ConfigError("the loop must generate its expert data and train round 0 (no expert.data, "
                           "no init.checkpoint): the budget is what is compared")
-    budgeted = [f"expert.set={json.dumps(with_budget(base['expert.set'], budget))}",
-                f"relabel.set={json.dumps(with_budget(base['relabel.set'], budget))}"]
+    budgeted = [f"{key}={json.dumps(with_budget(base[key], budget))}" for key in ("expert.settings", "relabel.settings")]
     return dagger.load_plan(config, [*overrides, *budgeted], {**flags, "out": str(out / f"iterations-{budget}")})
 
 

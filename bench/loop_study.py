@@ -6,7 +6,7 @@ same held-out episodes.
     python bench/loop_study.py --study options --set rounds=2 --workers 2 --threads 2   # the authors' options
     python bench/loop_study.py --study options --variants base,future_actions ...      # some of a study's loops
 
-Studies (each variant: a loop config, and settings appended to its `train.set`, which the fits
+Studies (each variant: a loop config, and settings added to its `train.settings`, which the fits
 of round 0 and of every round read):
 - `ddg`: configs/dagger/cpu-recipe.yaml (relabel.mode periodic, fine-tuning on each round's
   relabelled data alone) against configs/dagger/cpu-recipe-ddg.yaml (the authors' DDG, its data
@@ -39,21 +39,21 @@ from pipeline import dagger  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RECIPE = REPO / "configs" / "dagger" / "cpu-recipe.yaml"
-# study -> variant -> (loop config, settings appended to its train.set)
-STUDIES: dict[str, dict[str, tuple[Path, list[str]]]] = {
-    "ddg": {"periodic": (RECIPE, []), "ddg": (REPO / "configs" / "dagger" / "cpu-recipe-ddg.yaml", [])},
-    "options": {"base": (RECIPE, []), "future_actions": (RECIPE, ["loss.future_actions=[4,2,1]"]),
-                "head_norm_sequence": (RECIPE, ["model.head_norm=sequence"])},
+# study -> variant -> (loop config, settings added to its train.settings)
+STUDIES: dict[str, dict[str, tuple[Path, dict]]] = {
+    "ddg": {"periodic": (RECIPE, {}), "ddg": (REPO / "configs" / "dagger" / "cpu-recipe-ddg.yaml", {})},
+    "options": {"base": (RECIPE, {}), "future_actions": (RECIPE, {"loss.future_actions": [4, 2, 1]}),
+                "head_norm_sequence": (RECIPE, {"model.head_norm": "sequence"})},
 }
 
 
-def variant_overrides(config: Path, fit_settings: list[str], common: list[str], flags: dict) -> list[str]:
-    """The overrides of one variant's loop: the common ones, then its fit settings appended to
-    the config's own `train.set` (which every round's fit starts from, `round.set` on top)."""
+def variant_overrides(config: Path, fit_settings: dict, common: list[str], flags: dict) -> list[str]:
+    """The overrides of one variant's loop: the common ones, then its fit settings added to the
+    config's own `train.settings` (which every round's fit starts from, `round.settings` on top)."""
     if not fit_settings:
         return list(common)
-    base = dagger.load_plan(str(config), common, flags)["train.set"]
-    return [*common, f"train.set={json.dumps([*base, *fit_settings])}"]
+    base = dagger.load_plan(str(config), common, flags).settings.train.settings
+    return [*common, f"train.settings={json.dumps({**base, **fit_settings})}"]
 
 
 def main() -> None:

@@ -54,13 +54,13 @@ def warm_up(workers: int) -> None:
 
 
 def budget_flags(budget: str) -> dict[str, str]:
-    return {"time_limit": budget[:-1]} if budget.endswith("s") else {"max_iterations": budget}
+    return {"expert.time_limit": budget[:-1]} if budget.endswith("s") else {"expert.max_iterations": budget}
 
 
 def one_run(args: argparse.Namespace, budget: str, workers: int, folder: Path) -> dict:
     flags = {
         "maps": args.maps, "samples": str(args.samples), "shard_size": str(args.shard_size), **budget_flags(budget),
-        "expert": args.expert, "workers": str(workers), "seed": str(args.seed), "out": str(folder / f"{budget}-w{workers}"),
+        "expert.mode": args.expert, "workers": str(workers), "seed": str(args.seed), "out": str(folder / f"{budget}-w{workers}"),
     }  # fmt: skip
     config, _ = load_config(args.config, {name: value for name, value in flags.items() if value is not None})
     prepared = prepare(config)
@@ -134,8 +134,9 @@ def reference_quality(budget: str, instances: int = 6) -> dict:
         starts, goals = mapf.sample_instance(grid, 64, 77 + k)
         started = time.process_time()
         flags = budget_flags(budget)
-        solution = expert.solve(grid, starts, goals, seed=1, time_limit=float(flags.get("time_limit", 1.0)),
-                                max_iterations=int(flags["max_iterations"]) if "max_iterations" in flags else None)
+        solution = expert.solve(grid, starts, goals, seed=1, time_limit=float(flags.get("expert.time_limit", 1.0)),
+                                max_iterations=int(flags["expert.max_iterations"]) if "expert.max_iterations" in flags
+                                else None)
         cpu += time.process_time() - started
         if solution.solved:
             solved += 1

@@ -159,6 +159,26 @@ def mapping(*, optional: bool = False) -> Check:
     return _optional(check, optional)
 
 
+def settings_of(schema: Callable[[], Mapping[str, Setting]]) -> Check:
+    """Another command's settings (a DAgger stage's): a mapping, nested or by dotted key, as
+    dotted keys of that command's `schema` (a mapping value of one of its keys stays whole).
+    Its keys and values are checked by that command, given them as `Values.assignments`."""
+    def check(value: Any) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise ValueError(f"expected a mapping of settings (key: value), got {value!r}")
+        sections, flat = _sections(schema()), {}
+
+        def walk(node: dict[Any, Any], prefix: str) -> None:
+            for key, item in node.items():
+                if f"{prefix}{key}" in sections and isinstance(item, dict):
+                    walk(item, f"{prefix}{key}.")
+                else:
+                    flat[f"{prefix}{key}"] = item
+        walk(value, "")
+        return flat
+    return check
+
+
 def any_value(value: Any) -> Any:
     return value
 
@@ -255,22 +275,47 @@ def read_text(source: str, where: str, schema: Mapping[str, Setting],
         for key_node, value_node in node.value:
             key = prefix + str(key_node.value).replace("-", "_")
             line = key_node.start_mark.line + 1
-            if key in sections:
-                if not isinstance(value_node, yaml.MappingNode):
-                    raise ConfigError(f"{path}:{line}: {key}: expected a mapping of settings")
+            if key in sections and isinstance(value_node, yaml.MappingNode):
                 walk(value_node, key + ".")
             elif key in schema:
                 values[key] = yaml.safe_load(yaml.serialize(value_node))
                 lines[key] = line
+                _item_lines(value_node, key, lines)
+            elif key in sections and key not in renamed:  # (a renamed key may be a section's name now)
+                raise ConfigError(f"{path}:{line}: {key}: expected a mapping of settings")
             else:
                 raise ConfigError(f"{path}:{line}: {_unknown(key, schema, renamed)}")
     walk(root, "")
     return values, lines
 
 
-def parse_override(assignment: str, schema: Mapping[str, Setting],
-                   renamed: Mapping[str, str] = {}) -> tuple[str, Any]:
-    """`dotted.key=value` (the value read as YAML) from `--set`."""
+def _item_lines(node: yaml.Node, key: str, lines: dict[str, int]) -> None:
+    """The line of every item of a mapping value, at any depth (`train.settings.optim.lr`), so
+    that another command's settings in it are named by their own line (`Values.assignments`)."""
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            item = f"{key}.{key_node.value}"
+            lines[item] = key_node.start_mark.line + 1
+            _item_lines(value_node, item, lines)
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """A `--set` already read, with where it came from: an item of another command's settings
+    in a config file (a DAgger loop's `expert.settings`), named by its own line."""
+
+    key: str
+    value: Any
+    origin: str  # "cpu-recipe.yaml:14: expert.settings.seed"
+
+
+def parse_override(assignment: str | Assignment, schema: Mapping[str, Setting],
+                   renamed: Mapping[str, str] = {}) -> Assignment:
+    """`dotted.key=value` (the value read as YAML) from `--set`, or an `Assignment`, its key checked."""
+    if isinstance(assignment, Assignment):
+        if assignment.key not in schema:
+            raise ConfigError(f"{assignment.origin}: {_unknown(assignment.key, schema, renamed)}")
+        return assignment
     key, equals, raw = assignment.partition("=")
     key = key.strip().replace("-", "_")
     if not equals or not key:
@@ -278,9 +323,9 @@ def parse_override(assignment: str, schema: Mapping[str, Setting],
     if key not in schema:
         raise ConfigError(f"--set {assignment}: {_unknown(key, schema, renamed)}")
     try:
-        return key, yaml.safe_load(raw)
+        return Assignment(key, yaml.safe_load(raw), f"--set {key}")
     except yaml.YAMLError:
-        return key, raw
+        return Assignment(key, raw, f"--set {key}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -314,6 +359,12 @@ class Values(Mapping[str, Any]):
         if origin is not None:
             self._origins[key] = origin
 
+    def assignments(self, key: str) -> list[Assignment]:
+        """The items of a mapping value (another command's settings, checked with `settings_of`),
+        as `--set`s for that command, each named by its own line where a file gave it."""
+        return [Assignment(item, value, self._origins.get(f"{key}.{item}", f"{self._origins[key]}.{item}"))
+                for item, value in self._values[key].items()]
+
     def nested(self, prefix: str = "") -> dict[str, Any]:
         """The values under `prefix` as nested dicts (`optim.lr` -> {"optim": {"lr": ...}})."""
         tree: dict[str, Any] = {}
@@ -328,12 +379,13 @@ class Values(Mapping[str, Any]):
         return tree
 
 
-def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None, overrides: Iterable[str] = (),
+def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None,
+            overrides: Iterable[str | Assignment] = (),
             flags: Mapping[str, tuple[str, Any]] | None = None, mapping: Mapping[str, Any] | None = None,
             where: str = "settings", renamed: Mapping[str, str] = {}, kind: str | None = None) -> Values:
     """The raw values, unchecked: defaults <- file (or a nested `mapping` of the same keys, from
     code, its values' origins named `where`) <- `--set` <- flags (`{key: (flag, value)}`, a value
-    of None meaning "not given"). `check` converts them; a command may adjust raw values in
+    of None meaning "not given"); `overrides` are `--set` strings or `Assignment`s. `check` converts them; a command may adjust raw values in
     between (e.g. one of two alternatives replacing the other). A key in `renamed` (old -> new)
     is refused with one line naming its new key. With `kind`, `path` may name a packaged config
     of that kind (`config_file`)."""
@@ -346,14 +398,21 @@ def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None, ov
         source = str(path) if mapping is None else where
         file_values, lines = (read_file(path, schema, renamed) if mapping is None else
                               read_text(yaml.safe_dump(dict(mapping)), source, schema, renamed))
+        for key, line in lines.items():  # the items of mapping values too (Values.assignments)
+            origins[key] = f"{source}:{line}: {key}"
         for key, value in file_values.items():
-            values[key], origins[key], given[key] = value, f"{source}:{lines[key]}: {key}", "file"
-    for assignment in overrides:
-        key, value = parse_override(assignment, schema, renamed)
-        values[key], origins[key], given[key] = value, f"--set {key}", "set"
+            values[key], given[key] = value, "file"
+
+    def give(key: str, value: Any, origin: str, how: str) -> None:
+        for item in [item for item in origins if item.startswith(key + ".")]:
+            del origins[item]  # a file's items of a mapping value this one replaces
+        values[key], origins[key], given[key] = value, origin, how
+    for override in overrides:
+        assignment = parse_override(override, schema, renamed)
+        give(assignment.key, assignment.value, assignment.origin, "set")
     for key, (flag, value) in (flags or {}).items():
         if value is not None:
-            values[key], origins[key], given[key] = value, flag, "flag"
+            give(key, value, flag, "flag")
     return Values(values, origins, given)
 
 
@@ -401,6 +460,17 @@ def build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
         else:
             fields[f.name] = values[prefix + f.name]
     return cls(**fields)
+
+
+def flatten(settings: Any, prefix: str = "") -> dict[str, Any]:
+    """A settings dataclass's values by dotted key, as `build` reads them."""
+    values = {}
+    for f in dataclasses.fields(settings):
+        if f.metadata.get("section"):
+            values.update(flatten(getattr(settings, f.name), f"{prefix}{f.name}."))
+        else:
+            values[prefix + f.name] = getattr(settings, f.name)
+    return values
 
 
 def checked(default: Any, check: Check, **field_options: Any) -> Any:

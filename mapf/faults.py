@@ -5,12 +5,14 @@ The code calls `reached(POINT)` at a moment worth interrupting, and wraps a file
 POINT: with `@BYTES` once BYTES bytes of that file are written (the first BYTES go to the
 file, as a disk that filled up or a process killed mid-write leaves them), else at once.
 ACTION: `kill` (SIGKILL this process: no handler, no cleanup, as an out-of-memory kill or a
-preempted machine) or `enospc` (raise OSError ENOSPC, as a full disk).
+preempted machine), `enospc` (raise OSError ENOSPC, as a full disk) or `interrupt` (raise
+KeyboardInterrupt, as Ctrl-C at that moment).
 
 Points: `checkpoint` (every training checkpoint file), `replace:NAME` (every atomic write of a
 file called NAME, after its content is on disk and before the rename: `replace:manifest.json`),
 `episodes` (evaluation's episodes.jsonl, one wrapped file per run), `episode` (after each
-evaluation row is logged), `dagger:STAGE` (a DAgger stage finished but not yet recorded).
+evaluation row is logged), `dagger:STAGE` (a DAgger stage finished but not yet recorded),
+`generate:summary` (every shard made and checked, the summary not yet printed).
 Hits are counted per process; with the variable unset every call is a dictionary lookup.
 """
 
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 from typing import IO, Any, NoReturn
 
 ENV_VAR = "LCMAPF_FAULT"
-ACTIONS = ("kill", "enospc")
+ACTIONS = ("kill", "enospc", "interrupt")
 _ENTRY = re.compile(r"(?P<point>[^#=,]+)(?:#(?P<hit>\d+))?=(?P<action>[a-z]+)(?:@(?P<bytes>\d+))?")
 
 
@@ -39,6 +41,8 @@ class Fault:
     def strike(self, filename: str | None = None) -> NoReturn:
         if self.action == "kill":
             os.kill(os.getpid(), signal.SIGKILL)  # delivered at once: the raise below never runs
+        if self.action == "interrupt":
+            raise KeyboardInterrupt  # what Ctrl-C raises in the main thread
         raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} (injected by {ENV_VAR})", filename)
 
 
@@ -48,7 +52,7 @@ def parse(spec: str) -> dict[str, Fault]:
     for entry in filter(None, (part.strip() for part in spec.split(","))):
         match = _ENTRY.fullmatch(entry)
         if match is None or match["action"] not in ACTIONS or match["hit"] == "0":
-            raise ValueError(f"{ENV_VAR}: bad entry {entry!r}; expected POINT[#HIT]=kill|enospc[@BYTES], "
+            raise ValueError(f"{ENV_VAR}: bad entry {entry!r}; expected POINT[#HIT]=kill|enospc|interrupt[@BYTES], "
                              "e.g. checkpoint#3=kill@4096")
         faults[match["point"]] = Fault(match["point"], int(match["hit"] or 1), match["action"],
                                        None if match["bytes"] is None else int(match["bytes"]))

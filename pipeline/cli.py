@@ -1,7 +1,7 @@
 """`pipeline` command line: generate, inspect and verify datasets.
 
     pipeline generate --maps mazes,random,house [--out DIR] [--samples N | --instances N] ...
-    pipeline relabel --checkpoint CKPT --out DIR [--every K] [--horizon H] [generate's flags]
+    pipeline relabel --checkpoint CKPT --out DIR [--every K] [--set relabel.horizon=H] [generate's flags]
     pipeline dagger [--config configs/dagger/cpu-recipe.yaml] [--set KEY=VALUE] [--out DIR]
     pipeline inspect DIR [--json]
     pipeline verify DIR [--allow-partial]
@@ -10,16 +10,15 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
 from typing import Any
 
 from mapf.cli_util import EXIT_USAGE, fail
-from pipeline.config import EXPERT_MODES, FIELD_NAMES, ConfigError, GenerateConfig, load_config
-
-DEFAULTS = GenerateConfig()
+from mapf.interrupts import run_interruptible
+from pipeline.config import EXPERT_MODES, ConfigError, flag_name
+from pipeline.relabel_settings import SCHEMA as RELABEL_SCHEMA  # generate's settings and relabel's
 
 # `pipeline verify`'s exit codes, besides EXIT_USAGE (2): not a dataset folder, or a bad flag.
 VERIFY_OK, VERIFY_DAMAGED, VERIFY_INCOMPLETE = 0, 1, 3
@@ -29,44 +28,71 @@ VERIFY_EXIT_CODES = (f"exit codes: {VERIFY_OK} complete and valid (or partial an
                      "(an interrupted or failed run; re-run its command to finish it)")
 
 
-def _add_generate_flags(p: argparse.ArgumentParser) -> None:
-    # Every default is None: "not given", so that the config file's value (or the embedded
-    # default, shown in the help) applies.
-    def flag(name: str, help: str, **kwargs: Any) -> None:
-        default = getattr(DEFAULTS, name.lstrip("-").replace("-", "_"))
-        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
-        p.add_argument(name, default=None, help=f"{help} (default: {shown})", **kwargs)
+def _setting_flag(p: argparse.ArgumentParser | argparse._MutuallyExclusiveGroup, key: str, help: str,
+                  **kwargs: Any) -> None:
+    """A flag that sets `key`, its default None ("not given": the config file's value, or the
+    schema's default, shown in the help, applies)."""
+    default = RELABEL_SCHEMA[key].default
+    shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+    p.add_argument(flag_name(key), dest=key, default=None, help=f"{help} (default: {shown})", **kwargs)
 
-    flag("--maps", "map types, comma-separated", metavar="A,B,...")
-    flag("--out", "dataset folder", metavar="DIR")
+
+def _add_generate_flags(p: argparse.ArgumentParser) -> None:
+    _setting_flag(p, "maps", "map types, comma-separated", metavar="A,B,...")
+    _setting_flag(p, "out", "dataset folder", metavar="DIR")
     size = p.add_mutually_exclusive_group()
-    size.add_argument("--samples", default=None, metavar="N",
-                      help=f"target size in samples, one per timestep of an instance (default: {DEFAULTS.samples})")
-    size.add_argument("--instances", default=None, metavar="N", help="target size in kept instances instead")
-    flag("--mix", "share of each map type, in --maps order, summing to 1", metavar="W,W,...")
-    flag("--agents", "agent counts an instance draws from", metavar="N,N,...")
-    flag("--expert", f"expert mode: {', '.join(EXPERT_MODES)}")
+    _setting_flag(size, "samples", "target size in samples, one per timestep of an instance", metavar="N")
+    _setting_flag(size, "instances", "target size in kept instances instead", metavar="N")
+    _setting_flag(p, "mix", "share of each map type, in --maps order, summing to 1", metavar="W,W,...")
+    _setting_flag(p, "agents", "agent counts an instance draws from", metavar="N,N,...")
+    _setting_flag(p, "expert.mode", f"expert mode: {', '.join(EXPERT_MODES)}", metavar="MODE")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--max-iterations", default=None, metavar="K",
-                        help=f"expert budget in planner iterations, deterministic (default: {DEFAULTS.max_iterations})")
-    budget.add_argument("--time-limit", default=None, metavar="S", help="expert budget in wall-clock seconds instead")
-    flag("--max-episode-steps", "the episode length: longer plans are dropped or cut (--too-long)", metavar="T")
-    flag("--too-long", "a plan longer than the episode: drop, or cut (its first --max-episode-steps steps kept)")
-    flag("--max-wait-fraction", "cap on the share of wait actions (per instance, or pooled)", metavar="F")
-    flag("--wait-cap-scope", "the wait cap's scope: instance, or pooled over several instances' timesteps")
-    flag("--wait-cap-pool", "pooled: the timesteps a pool gathers before the cap applies", metavar="N")
-    flag("--format", "shard formats: zarr, webdataset", metavar="F,F")
-    flag("--schema", "storage schema: 1 (tokens) or 2 (plans, tokens regenerated on read)", metavar="V")
-    flag("--shard-size", "samples per shard", metavar="N")
-    flag("--shard-instances", "kept instances per shard (with --instances)", metavar="N")
-    flag("--seed", "dataset seed", metavar="S")
-    flag("--benchmark", "folder of evaluation maps never to generate ('none': no check)", metavar="DIR")
-    flag("--workers", "Ray CPUs to use (all when not given)", metavar="K")
-    flag("--address", "join this Ray cluster instead of starting a local one", metavar="ADDR")
-    flag("--retries", "Ray retries of a failing shard task", metavar="N")
+    _setting_flag(budget, "expert.max_iterations", "expert budget in planner iterations, deterministic", metavar="K")
+    _setting_flag(budget, "expert.time_limit", "expert budget in wall-clock seconds instead", metavar="S")
+    _setting_flag(p, "max_episode_steps", "the episode length: longer plans are dropped or cut (--too-long)",
+                  metavar="T")
+    _setting_flag(p, "too_long", "a plan longer than the episode: drop, or cut (its first --max-episode-steps steps "
+                                 "kept)", metavar="HOW")
+    _setting_flag(p, "max_wait_fraction", "cap on the share of wait actions (per instance, or pooled)", metavar="F")
+    _setting_flag(p, "wait_cap_scope", "the wait cap's scope: instance, or pooled over several instances' timesteps",
+                  metavar="SCOPE")
+    _setting_flag(p, "wait_cap_pool", "pooled: the timesteps a pool gathers before the cap applies", metavar="N")
+    _setting_flag(p, "format", "shard formats: zarr, webdataset", metavar="F,F")
+    _setting_flag(p, "schema", "storage schema: 1 (tokens) or 2 (plans, tokens regenerated on read)", metavar="V")
+    _setting_flag(p, "shard_size", "samples per shard", metavar="N")
+    _setting_flag(p, "shard_instances", "kept instances per shard (with --instances)", metavar="N")
+    _setting_flag(p, "seed", "dataset seed", metavar="S")
+    _setting_flag(p, "benchmark", "folder of evaluation maps never to generate ('none': no check)", metavar="DIR")
+    _setting_flag(p, "workers", "Ray CPUs to use (all when not given)", metavar="K")
+    _setting_flag(p, "address", "join this Ray cluster instead of starting a local one", metavar="ADDR")
+    _setting_flag(p, "retries", "Ray retries of a failing shard task", metavar="N")
     p.add_argument("--config", default=None, metavar="FILE", help="YAML with any of the settings above; flags override it")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one setting of the config, e.g. --set max_wait_fraction=0.2 (repeatable)")
+                   help="override one setting of the config, e.g. --set max_wait_fraction=0.2 or "
+                        "--set expert.max_iterations=2000 (repeatable)")
+
+
+def _add_relabel_flags(p: argparse.ArgumentParser) -> None:
+    """`relabel.*` (pipeline/relabel_settings.py): also `relabel:` in --config, `--set relabel.every=8`."""
+    _setting_flag(p, "relabel.checkpoint", "a `training fit` checkpoint, the policy that plays", metavar="CKPT")
+    _setting_flag(p, "relabel.every", "policy steps between relabel points", metavar="K")
+    _setting_flag(p, "relabel.horizon", "expert steps written and played from each point", metavar="H")
+    _setting_flag(p, "relabel.stuck", "also a relabel point as soon as an agent off its goal has not moved for S "
+                                      "steps (1..5; 0: off)", metavar="S")
+    _setting_flag(p, "relabel.mode", "periodic (the expert every K policy steps, above) or ddg (the authors' DDG: "
+                                     "the window of the largest makespan jump)", metavar="M")
+    _setting_flag(p, "relabel.window", "ddg: steps between the fast expert's solves", metavar="W")
+    _setting_flag(p, "relabel.jump", "ddg: relabel the worst window when its makespan jump exceeds J", metavar="J")
+    _setting_flag(p, "relabel.expert_steps", "ddg: expert steps written and played from the window's start",
+                  metavar="N")
+    _setting_flag(p, "relabel.fast_iterations", "ddg: the fast expert's budget in planner iterations", metavar="K")
+    _setting_flag(p, "relabel.share", "share of every training batch this dataset takes beside datasets without "
+                                      "one (the authors' DDG: 0.25; none: one stream with the others)", metavar="F")
+    choice = p.add_mutually_exclusive_group()
+    choice.add_argument("--sample", dest="relabel.sample", action="store_const", const=True, default=None,
+                        help="the policy samples its actions (default)")
+    choice.add_argument("--argmax", dest="relabel.sample", action="store_const", const=False,
+                        help="the policy takes its likeliest action instead")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,31 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Play a checkpoint on generated instances and write the expert's actions "
                                      "from the states it reaches as a dataset (see pipeline/relabel.py); "
                                      "instances, budget, wait cap and shards as for generate.")
-    rel.add_argument("--checkpoint", required=True, metavar="CKPT", help="a `training fit` checkpoint")
-    rel.add_argument("--every", type=int, default=4, metavar="K", help="policy steps between relabel points (default: 4)")
-    rel.add_argument("--horizon", type=int, default=4, metavar="H",
-                     help="expert steps written and played from each point (default: 4)")
-    rel.add_argument("--stuck", type=int, default=0, metavar="S",
-                     help="also a relabel point as soon as an agent off its goal has not moved for S steps "
-                          "(1..5; default: 0, off)")
-    rel.add_argument("--mode", default="periodic", metavar="M",
-                     help="periodic (the expert every K policy steps, above) or ddg (the authors' DDG: the window "
-                          "of the largest makespan jump) (default: periodic)")
-    rel.add_argument("--window", type=int, default=16, metavar="W",
-                     help="ddg: steps between the fast expert's solves (default: 16)")
-    rel.add_argument("--jump", type=int, default=3, metavar="J",
-                     help="ddg: relabel the worst window when its makespan jump exceeds J (default: 3)")
-    rel.add_argument("--expert-steps", type=int, default=32, metavar="N",
-                     help="ddg: expert steps written and played from the window's start (default: 32)")
-    rel.add_argument("--fast-iterations", type=int, default=400, metavar="K",
-                     help="ddg: the fast expert's budget in planner iterations (default: 400)")
-    rel.add_argument("--share", type=float, default=None, metavar="F",
-                     help="share of every training batch this dataset takes beside datasets without one "
-                          "(the authors' DDG: 0.25; default: none, read as one stream with the others)")
-    choice = rel.add_mutually_exclusive_group()
-    choice.add_argument("--sample", dest="sample", action="store_true", default=True,
-                        help="the policy samples its actions (default)")
-    choice.add_argument("--argmax", dest="sample", action="store_false", help="the policy takes its likeliest action")
+    _add_relabel_flags(rel)
     _add_generate_flags(rel)
     rel.set_defaults(run=run_relabel)
     dag = sub.add_parser("dagger", help="the whole DAgger loop: expert data, fit, rounds of relabel + fit",
@@ -135,46 +137,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def config_from_args(args: argparse.Namespace) -> tuple[GenerateConfig, frozenset[str]]:
-    """The resolved config (defaults <- --config <- --set <- flags) and the settings given;
-    ConfigError on any bad value."""
-    return load_config(args.config, {k: v for k, v in vars(args).items() if k in FIELD_NAMES}, args.overrides)
+def _settings_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The flags that set a key, by key (None: not given)."""
+    return {key: value for key, value in vars(args).items() if key in RELABEL_SCHEMA}
+
+
+def config_from_args(args: argparse.Namespace) -> tuple[Any, frozenset[str]]:
+    """generate's resolved config (defaults <- --config <- --set <- flags) and the keys given."""
+    from pipeline.config import load_config
+
+    return load_config(args.config, _settings_flags(args), args.overrides)
 
 
 def run_generate(args: argparse.Namespace) -> int:
-    return _run(args, relabel=None)
+    try:
+        config, _ = config_from_args(args)
+        from pipeline.validate import prepare  # imports the native parts only when needed
+
+        prepared = prepare(config)
+    except ConfigError as e:
+        fail(str(e))
+    return _generate(prepared)
 
 
 def run_relabel(args: argparse.Namespace) -> int:
-    from pipeline.relabel import RelabelSettings
+    from pipeline.relabel import load_relabel
 
     try:
-        settings = RelabelSettings.create(args.checkpoint, args.every, args.horizon, args.sample, args.stuck,
-                                          mode=args.mode, window=args.window, jump=args.jump,
-                                          expert_steps=args.expert_steps, fast_iterations=args.fast_iterations,
-                                          share=args.share)
+        config, relabelling = load_relabel(args.config, _settings_flags(args), args.overrides)
+        from pipeline.validate import prepare
+
+        prepared = prepare(config, relabelling)
     except ConfigError as e:
         fail(str(e))
-    return _run(args, relabel=settings)
+    return _generate(prepared)
 
 
-def _run(args: argparse.Namespace, relabel: Any) -> int:
-    try:
-        config, given = config_from_args(args)
-        if relabel is not None and "out" not in given:
-            fail("pipeline relabel needs --out DIR (or `out` in --config): the relabelled data is a dataset of its own")
-        if relabel is not None and "neighbours" not in given:  # tokenized as the policy observes (its training data)
-            from training.policy import load_checkpoint
-
-            config = dataclasses.replace(config, neighbours=load_checkpoint(relabel.checkpoint).neighbours)
-        from pipeline.validate import prepare  # imports the native parts only when needed
-
-        prepared = prepare(config, relabel)
-    except ConfigError as e:
-        fail(str(e))
+def _generate(prepared: Any) -> int:
     from pipeline.driver import generate
 
-    return generate(prepared).exit_code
+    try:
+        return generate(prepared).exit_code
+    except ConfigError as e:  # a Ray cluster that cannot be joined
+        fail(str(e))
 
 
 def run_dagger(args: argparse.Namespace) -> int:
@@ -187,10 +192,6 @@ def run_dagger(args: argparse.Namespace) -> int:
         fail(str(e))
     try:
         rows = dagger.Loop(plan).run()
-    except dagger.Interrupted as e:
-        print(f"interrupted: {e}; finished stages are kept in {plan.out}: re-run the same command to continue",
-              file=sys.stderr)
-        return 130
     except dagger.DaggerError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -230,8 +231,8 @@ def run_verify(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return args.run(args)
+    try:  # an interrupt at any moment: one line, exit 130
+        return run_interruptible(lambda: args.run(args), f"pipeline {args.command}")
     except BrokenPipeError:  # output piped into e.g. `head`, which closed it: not a failure
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -13,7 +13,6 @@ where and how fast it is made.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -23,10 +22,11 @@ from mapf.generators import MAP_GENERATORS
 from storage.schema import KNOWN_SCHEMA_VERSIONS
 from storage.schema import FORMATS
 from tokenizer.vocab import DEFAULT_NEIGHBOURS, NEIGHBOUR_RULES
-from mapf.config import (ConfigError, Values, check, checked, choice, collect, dataclass_schema, integer, items,
-                         list_of, mapping, number, text)
+from mapf.config import (Assignment, ConfigError, Setting, Values, build, check, checked, choice, collect,
+                         dataclass_schema, flatten, integer, items, list_of, mapping, number, section, text)
 
-__all__ = ["ConfigError", "EXPERT_MODES", "FIELD_NAMES", "FORMATS", "GenerateConfig", "SCHEMAS", "load_config"]
+__all__ = ["ConfigError", "EXPERT_MODES", "ExpertSettings", "FORMATS", "GenerateConfig", "SCHEMA", "SCHEMAS",
+           "load_config"]
 
 SCHEMAS = KNOWN_SCHEMA_VERSIONS  # 1 tokens, 2 plans (docs/storage.md)
 DEFAULT_OUT = "./data/default"
@@ -57,6 +57,17 @@ NAMES = list_of(choice(MAP_GENERATORS, what="map type"), unique=True)
 
 
 @dataclass(frozen=True)
+class ExpertSettings:
+    """The expert and its budget per instance (`expert:`), exactly one of: planner iterations
+    (deterministic: the same seed gives identical shards on any machine, under any load; 10000
+    reaches lacam3-at-1-s quality, see docs/benchmarks/pipeline.md) or wall-clock seconds."""
+
+    mode: str = checked("lacam*", choice(EXPERT_MODES, what="expert"))
+    max_iterations: int | None = checked(10000, integer(minimum=1, optional=True))
+    time_limit: float | None = checked(None, number(0.0, low_open=True, optional=True))
+
+
+@dataclass(frozen=True)
 class GenerateConfig:
     # --- content: decides the dataset (stored in the manifest) ---
     maps: tuple[str, ...] = checked(("mazes", "random", "house"), NAMES)
@@ -65,12 +76,7 @@ class GenerateConfig:
     # sample = one timestep of one instance) ...
     instances: int | None = checked(None, integer(minimum=1, optional=True))  # ... or in kept instances
     agents: tuple[int, ...] = checked((16, 24, 32, 48, 64), list_of(POSITIVE))  # agent counts an instance draws
-    expert: str = checked("lacam*", choice(EXPERT_MODES, what="expert"))
-    # The expert's budget per instance, exactly one of: planner iterations (deterministic: the same
-    # seed gives identical shards on any machine, under any load; 10000 reaches lacam3-at-1-s
-    # quality, see docs/benchmarks/pipeline.md) or wall-clock seconds.
-    max_iterations: int | None = checked(10000, integer(minimum=1, optional=True))
-    time_limit: float | None = checked(None, number(0.0, low_open=True, optional=True))
+    expert: ExpertSettings = section(ExpertSettings)
     max_episode_steps: int = checked(128, POSITIVE)  # the episode length; a longer plan: see too_long
     too_long: str = checked("drop", choice(TOO_LONG, what="too_long"))  # a longer plan is dropped, or cut
     # (its first max_episode_steps steps kept: LC-MAPF's authors, whose episodes end at 256 steps)
@@ -105,36 +111,42 @@ class GenerateConfig:
 
     @property
     def deterministic(self) -> bool:
-        return self.max_iterations is not None
+        return self.expert.max_iterations is not None
 
     def content(self) -> dict[str, Any]:
-        """The fields that decide the dataset, as plain JSON values; `schema` is stored as
-        "schema_version", the key datasets made before schema 2 carry (so their hash holds), and
-        `neighbours` only when it is not the default (storage.Manifest.neighbours reads it)."""
-        values = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
-                  if f.name not in RUN_FIELDS and f.name != "schema"
-                  and not (f.name in LATER_FIELDS and getattr(self, f.name) == f.default)}
+        """The fields that decide the dataset, as plain JSON values by their stored names
+        (`to_dict`); `schema` is stored as "schema_version", the key datasets made before schema
+        2 carry (so their hash holds), and `neighbours` only when it is not the default
+        (storage.Manifest.neighbours reads it)."""
+        values = {name: value for name, value in self.to_dict().items() if name not in RUN_FIELDS and name != "schema"
+                  and not (name in LATER_FIELDS and value == STORED_DEFAULTS[name])}
         values["schema_version"] = self.schema
         if self.neighbours == DEFAULT_NEIGHBOURS:  # as datasets made before the option: their hash holds
             del values["neighbours"]
         return values
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        """Every field as plain JSON, flat, by the names stored before the `expert:` section
+        (`expert`, `max_iterations`, `time_limit`): manifests and DAgger's pinned configs keep them."""
+        return {STORED_NAMES.get(key, key): _plain(value) for key, value in flatten(self).items()}
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> GenerateConfig:
         """A config from `to_dict`'s output, checked like a file; fields it lacks (a version that
         had them not yet) take their defaults."""
-        return cls(**check(SCHEMA, collect(SCHEMA, mapping=dict(values))))
+        keys = {name: RENAMED.get(name, name) for name in values}
+        return build(cls, check(SCHEMA, collect(SCHEMA, mapping={keys[name]: v for name, v in values.items()})))
 
 
 RUN_FIELDS = frozenset({"out", "workers", "address", "retries"})
 # Content fields added after datasets were made: absent from content() at their default, so
 # that those datasets keep their config (and its hash) and resume.
 LATER_FIELDS = frozenset({"too_long", "wait_cap_scope", "wait_cap_pool"})
-FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(GenerateConfig))
-SCHEMA = dataclass_schema(GenerateConfig)
+SCHEMA: dict[str, Setting] = dataclass_schema(GenerateConfig)
+# Keys before the `expert:` section (2026-12-25): a file or `--set` using one gets one line
+# naming the new key; the stored config (`to_dict`) keeps the old names.
+RENAMED = {"expert": "expert.mode", "max_iterations": "expert.max_iterations", "time_limit": "expert.time_limit"}
+STORED_NAMES = {new: old for old, new in RENAMED.items()}
 
 
 def _plain(value: Any) -> Any:
@@ -145,38 +157,51 @@ def _plain(value: Any) -> Any:
     return value
 
 
+STORED_DEFAULTS = GenerateConfig().to_dict()
+
+
 # --------------------------------------------------------------------------------------------
 # Resolving: defaults <- file <- --set <- flags, each value checked
 
 # Settings of which exactly one is used: a size in samples or instances, a budget in iterations or seconds.
-ALTERNATIVES = (("samples", "instances"), ("max_iterations", "time_limit"))
+ALTERNATIVES = (("samples", "instances"), ("expert.max_iterations", "expert.time_limit"))
+FLAG_NAMES = {"expert.mode": "--expert"}  # else the key's last part: --max-iterations, --every
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
+def flag_name(key: str) -> str:
+    return FLAG_NAMES.get(key) or "--" + key.rpartition(".")[2].replace("_", "-")
 
 
 def load_config(path: str | Path | None = None, flags: Mapping[str, Any] | None = None,
-                overrides: Iterable[str] = ()) -> tuple[GenerateConfig, frozenset[str]]:
-    """The checked config, and the names of the settings given (by the file, `--set` or a flag)."""
-    given_flags = {name: (_flag(name), value) for name, value in (flags or {}).items() if name in FIELD_NAMES}
-    values = collect(SCHEMA, path=path, overrides=overrides, flags=given_flags, kind="generate")
+                overrides: Iterable[str | Assignment] = ()) -> tuple[GenerateConfig, frozenset[str]]:
+    """The checked config, and the keys of the settings given (by the file, `--set` or a flag);
+    `flags`: {key: value} (None: not given)."""
+    values = resolve_values(SCHEMA, path, flags, overrides)
+    return build(GenerateConfig, values), frozenset(values.given)
+
+
+def resolve_values(schema: Mapping[str, Setting], path: str | Path | None, flags: Mapping[str, Any] | None,
+                   overrides: Iterable[str | Assignment]) -> Values:
+    """Generate's settings (and those `schema` adds to them: `pipeline relabel`'s) checked, with
+    the rules between them."""
+    given_flags = {key: (flag_name(key), value) for key, value in (flags or {}).items() if key in schema}
+    values = collect(schema, path=path, overrides=overrides, flags=given_flags, renamed=RENAMED, kind="generate")
     for pair in ALTERNATIVES:
         _keep_one_of(pair, values)
     # A mix follows --maps: keep the file's weights only if --maps names the same map types.
     if values.given.get("maps") in ("flag", "set") and "mix" not in values.given:
-        base = collect(SCHEMA, path=path, kind="generate")
+        base = collect(schema, path=path, renamed=RENAMED, kind="generate")
         values.replace("mix", _mix_for_new_maps(values, base["maps"], base["mix"], base.origin("mix")))
-    config = GenerateConfig(**check(SCHEMA, values))
-    _check_together(config, values)
-    return config, frozenset(values.given)
+    check(schema, values)
+    _check_together(values)
+    return values
 
 
 def _keep_one_of(pair: tuple[str, str], values: Values) -> None:
     """The alternative given on the command line, or else the only one the file gives, replaces the other."""
     command_line = [name for name in pair if values.given.get(name) in ("flag", "set")]
     if len(command_line) == 2:
-        raise ConfigError(f"give {_flag(pair[0])} or {_flag(pair[1])}, not both")
+        raise ConfigError(f"give {flag_name(pair[0])} or {flag_name(pair[1])}, not both")
     chosen = command_line or [name for name in pair if values.given.get(name) == "file" and values[name] is not None]
     if len(chosen) == 1:
         other = pair[1] if chosen[0] == pair[0] else pair[0]
@@ -199,10 +224,11 @@ def _mix_for_new_maps(values: Values, base_maps: Any, base_mix: Any, mix_origin:
                                f"{','.join(map(str, old_maps))}; pass --mix with one weight per map type, in --maps order")
 
 
-def _check_together(config: GenerateConfig, values: Values) -> None:
-    if len(config.mix) != len(config.maps):
-        raise values.error("mix", f"{len(config.mix)} weights for {len(config.maps)} map types "
-                                  f"({','.join(config.maps)}); give one weight per map type, in --maps order")
+def _check_together(values: Values) -> None:
+    mix, maps = values["mix"], values["maps"]
+    if len(mix) != len(maps):
+        raise values.error("mix", f"{len(mix)} weights for {len(maps)} map types "
+                                  f"({','.join(maps)}); give one weight per map type, in --maps order")
     for first, second in ALTERNATIVES:
-        if (getattr(config, first) is None) == (getattr(config, second) is None):
+        if (values[first] is None) == (values[second] is None):
             raise values.error(first, f"set exactly one of {first} and {second}")

@@ -18,7 +18,6 @@ import dataclasses
 import math
 import os
 import shutil
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -30,7 +29,9 @@ import ray.exceptions
 import storage
 from evaluation import cluster
 from evaluation.variants import should_compile
-from mapf.cli_util import fail
+from mapf import faults
+from mapf.interrupts import sigterm_as_keyboard_interrupt
+from pipeline.config import ConfigError
 from pipeline.faults import counter_folder
 from pipeline.shard_plan import ShardSpec
 from pipeline.progress import Progress, _duration
@@ -67,33 +68,30 @@ def generate(prepared: Prepared, log: TextIO | None = None, out: TextIO | None =
     started_ray = _connect_ray(config.address, config.workers, log)  # before anything is written
     run = _Run(prepared, storage.Manifest.create(config.out, config=prepared.content,
                                                   schema_version=config.schema), log)  # loads it to resume
-    previous_handler = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
-        run.execute()
-        run.verify()
+        with sigterm_as_keyboard_interrupt():
+            run.execute()
+            run.verify()
     except KeyboardInterrupt:
         run.report.interrupted = True
     finally:
-        signal.signal(signal.SIGTERM, previous_handler)
         run.progress.close()
         if started_ray:
             ray.shutdown()
         shutil.rmtree(counter_folder(config.out), ignore_errors=True)
     run.report.wall_seconds = time.monotonic() - started
+    faults.reached("generate:summary")  # tests: an interrupt after the last shard, before the summary
     run.finish(out)
     return run.report
 
 
-def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt  # SIGTERM (a job manager's stop) ends a run like Ctrl-C
-
-
 def _connect_ray(address: str | None, workers: int | None, log: TextIO) -> bool:
-    """Join the given cluster, reuse an initialised Ray, or start a local one; bad address: exit 2."""
+    """Join the given cluster, reuse an initialised Ray, or start a local one; a bad address is a
+    ConfigError (bad input: the CLI's exit 2)."""
     try:
         started = cluster.connect(address, workers)
     except cluster.ClusterError as error:
-        fail(str(error))
+        raise ConfigError(str(error)) from None
     if started:
         print(f"Ray: {cluster.describe(address or os.environ.get('RAY_ADDRESS'))}", file=log)
     return started

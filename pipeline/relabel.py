@@ -40,7 +40,8 @@ import numpy as np
 
 import mapf
 import storage
-from pipeline.config import ConfigError, GenerateConfig
+from mapf.config import Assignment, build
+from pipeline.config import ConfigError, GenerateConfig, resolve_values
 from pipeline.filters import WAIT, distinct_samples
 from pipeline.seeds import InstanceSeeds
 from pipeline.shard_task import DrawnInstance, Episode, draw_instance, solve, write_alone
@@ -48,88 +49,82 @@ from pipeline.stats import ShardStats
 from storage.plans import Plan, tokenize
 from storage.writer import file_sha256
 from evaluation.variants import checkpoint_problem
+from pipeline.relabel_settings import SCHEMA, SECTION, RelabelSettings
 from tokenizer.history import empty_history, push_history
-from tokenizer.vocab import HISTORY_LENGTH
 
-MODES = ("periodic", "ddg")
+
+def load_relabel(path: str | None, flags: dict[str, Any],
+                 overrides: list[str | Assignment]) -> tuple[GenerateConfig, Relabelling]:
+    """`pipeline relabel`'s settings, checked (ConfigError naming each value's source), and its
+    policy: generate's defaults <- `--config` <- `--set` <- flags ({key: value}, None: not given)."""
+    values = resolve_values(SCHEMA, path, flags, overrides)
+    for key, how in (("out", "--out DIR (or `out` in --config): the relabelled data is a dataset of its own"),
+                     ("relabel.checkpoint", "--checkpoint CKPT (or relabel.checkpoint in --config)")):
+        if key not in values.given:
+            raise ConfigError(f"pipeline relabel needs {how}")
+    relabelling = Relabelling.create(values["relabel.checkpoint"], build(RelabelSettings, values, SECTION),
+                                     values.origin("relabel.checkpoint"))
+    config = build(GenerateConfig, values)
+    if "neighbours" not in values.given:  # tokenized as the policy observes (its training data)
+        from training.policy import load_checkpoint
+
+        config = dataclasses.replace(config, neighbours=load_checkpoint(relabelling.checkpoint).neighbours)
+    return config, relabelling
 
 
 @dataclass(frozen=True)
-class RelabelSettings:
-    """What `pipeline relabel` adds to a generation config."""
+class Relabelling:
+    """What `pipeline relabel` adds to a generation config: its settings and the policy."""
 
     checkpoint: str  # absolute path (workers may run elsewhere)
     checkpoint_sha256: str
-    every: int = 4  # periodic: policy steps between relabel points
-    horizon: int = 4  # periodic: expert steps kept (and played) from each point
-    sample: bool = True  # the policy samples its actions (else argmax)
-    stuck: int = 0  # periodic, > 0: a relabel point also as soon as an agent off its goal has not moved this long
+    settings: RelabelSettings = dataclasses.field(default_factory=RelabelSettings)
     compile: bool = False  # torch.compile the policy (decided by the driver from the episodes per worker)
-    mode: str = "periodic"  # or "ddg"
-    window: int = 16  # ddg: steps between the fast expert's solves (the authors' steps_delta)
-    jump: int = 3  # ddg: a window is relabelled when its makespan jump exceeds this (diff_threshold)
-    expert_steps: int = 32  # ddg: expert steps kept (and played) from the window's start (steps_saved)
-    fast_iterations: int = 400  # ddg: the fast expert's budget in planner iterations
-    share: float | None = None  # of every training batch, beside datasets without a share (None: plain)
 
     @classmethod
-    def create(cls, checkpoint: str | Path, every: int, horizon: int, sample: bool, stuck: int = 0,
-               **ddg: Any) -> "RelabelSettings":
-        """Checked settings: ConfigError (exit 2) for a missing or unusable checkpoint or bad
-        values. `ddg`: mode, window, jump, expert_steps, fast_iterations, share."""
-        for name, value in (("--every", every), ("--horizon", horizon), ("--window", ddg.get("window", 16)),
-                            ("--expert-steps", ddg.get("expert_steps", 32)),
-                            ("--fast-iterations", ddg.get("fast_iterations", 400))):
-            if value < 1:
-                raise ConfigError(f"{name} must be at least 1, got {value}")
-        if not 0 <= stuck <= HISTORY_LENGTH:
-            raise ConfigError(f"--stuck must be in 0..{HISTORY_LENGTH} (the steps a history holds), got {stuck}")
-        if ddg.get("mode", "periodic") not in MODES:
-            raise ConfigError(f"--mode must be one of {', '.join(MODES)}, got {ddg['mode']!r}")
-        if ddg.get("jump", 3) < 0:
-            raise ConfigError(f"--jump must be at least 0, got {ddg['jump']}")
-        share = ddg.get("share")
-        if share is not None and not 0 < share < 1:
-            raise ConfigError(f"--share must be between 0 and 1 (exclusive), got {share}")
+    def create(cls, checkpoint: str | Path, settings: RelabelSettings, flag: str = "--checkpoint") -> Relabelling:
+        """Raises ConfigError (exit 2) for a missing or unusable checkpoint, named by `flag`."""
         from training.support import checkpoint_file
 
         path = checkpoint_file(checkpoint).absolute()
         if not path.is_file():
-            raise ConfigError(f"--checkpoint {checkpoint}: no such file")
+            raise ConfigError(f"{flag} {checkpoint}: no such file")
         from training.policy import load_checkpoint
 
         try:
             load_checkpoint(str(path))
         except Exception as error:  # any reason it cannot be loaded: one line, before any work
-            raise ConfigError(f"--checkpoint {checkpoint_problem(str(path), error)}") from None
-        return cls(str(path), file_sha256(path), every, horizon, sample, stuck, **ddg)
+            raise ConfigError(f"{flag} {checkpoint_problem(str(path), error)}") from None
+        return cls(str(path), file_sha256(path), settings)
 
     def content(self) -> dict[str, Any]:
         """The settings that decide the data (the checkpoint by its bytes, not its path); those
         added later are absent at their defaults, so that datasets made before them keep their
         config."""
-        content: dict[str, Any] = {"checkpoint_sha256": self.checkpoint_sha256, "sample": self.sample}
-        if self.mode == "ddg":
-            content.update(mode=self.mode, window=self.window, jump=self.jump, expert_steps=self.expert_steps,
-                           fast_iterations=self.fast_iterations)
+        s = self.settings
+        content: dict[str, Any] = {"checkpoint_sha256": self.checkpoint_sha256, "sample": s.sample}
+        if s.mode == "ddg":
+            content.update(mode=s.mode, window=s.window, jump=s.jump, expert_steps=s.expert_steps,
+                           fast_iterations=s.fast_iterations)
         else:
-            content.update(every=self.every, horizon=self.horizon)
-            if self.stuck:
-                content["stuck"] = self.stuck
-        if self.share is not None:
-            content["share"] = self.share
+            content.update(every=s.every, horizon=s.horizon)
+            if s.stuck:
+                content["stuck"] = s.stuck
+        if s.share is not None:
+            content["share"] = s.share
         return content
 
     def is_stuck(self, positions: np.ndarray, history: np.ndarray, goals: np.ndarray) -> bool:
         """Whether an agent off its goal has not moved for the last `stuck` steps."""
-        if not self.stuck:
+        stuck = self.settings.stuck
+        if not stuck:
             return False
-        unmoved = (history[:, -self.stuck:] == WAIT).all(axis=1)
+        unmoved = (history[:, -stuck:] == WAIT).all(axis=1)
         return bool((unmoved & (positions != goals).any(axis=1)).any())
 
     def episode_maker(self) -> Callable[..., Episode | None]:
         """A shard task's episode maker (see `pipeline.shard_task.run_shard`), for relabelling."""
-        return functools.partial(ddg_episode if self.mode == "ddg" else periodic_episode, settings=self)
+        return functools.partial(ddg_episode if self.settings.mode == "ddg" else periodic_episode, relabelling=self)
 
 
 @functools.lru_cache(maxsize=2)
@@ -146,9 +141,9 @@ def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
 class _Play:
     """One episode in mapf.Simulator: positions, move history and every executed move."""
 
-    def __init__(self, drawn: DrawnInstance, seed: int, settings: RelabelSettings) -> None:
+    def __init__(self, drawn: DrawnInstance, seed: int, relabelling: Relabelling) -> None:
         instance = drawn.instance
-        self.player = _policy(settings.checkpoint, settings.sample, settings.compile)
+        self.player = _policy(relabelling.checkpoint, relabelling.settings.sample, relabelling.compile)
         self.player.reset(instance, seed)
         self.sim = mapf.Simulator(instance.grid, instance.starts, instance.goals,
                                   max_episode_steps=instance.max_episode_steps)
@@ -183,7 +178,7 @@ class _Play:
 
 
 def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
-                     stats: ShardStats, *, settings: RelabelSettings) -> Episode | None:
+                     stats: ShardStats, *, relabelling: Relabelling) -> Episode | None:
     """Play one instance with the policy, the expert taking over `horizon` steps after every
     `every` policy steps (or once an agent is `stuck`); None when nothing was relabelled.
 
@@ -194,7 +189,8 @@ def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig
     if drawn is None:
         return None
     t0, expert_before = time.perf_counter(), stats.expert_seconds
-    play = _Play(drawn, seeds.expert_seed, settings)
+    settings = relabelling.settings
+    play = _Play(drawn, seeds.expert_seed, relabelling)
     labelled: list[int] = []  # every relabelled step
     points: list[int] = []  # the relabel point (index into rows) of each
     rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
@@ -203,7 +199,7 @@ def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig
             if play.sim.done:
                 break
             play.policy_step()
-            if settings.is_stuck(play.positions, play.history, drawn.instance.goals):
+            if relabelling.is_stuck(play.positions, play.history, drawn.instance.goals):
                 break
         if play.sim.done:
             break
@@ -221,7 +217,7 @@ def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig
 
 
 def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, benchmark_hashes: frozenset[str],
-                stats: ShardStats, *, settings: RelabelSettings) -> Episode | None:
+                stats: ShardStats, *, relabelling: Relabelling) -> Episode | None:
     """DDG on one instance: the policy plays the whole episode; the window with the largest
     makespan jump of the fast expert, if above `jump`, is replayed with the expert's first
     `expert_steps` steps from its start (repeated samples dropped); None when no window is
@@ -230,7 +226,8 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     if drawn is None:
         return None
     t0, expert_before = time.perf_counter(), stats.expert_seconds
-    play = _Play(drawn, seeds.expert_seed, settings)
+    settings = relabelling.settings
+    play = _Play(drawn, seeds.expert_seed, relabelling)
     trajectory = [play.positions]
     while not play.sim.done:
         play.policy_step()
@@ -244,7 +241,8 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     # (a plan that ends past the episode, or none, counts as the episode's length, as the
     # authors' truncated episodes do).
     limit = drawn.instance.max_episode_steps
-    fast = dataclasses.replace(config, max_iterations=settings.fast_iterations, time_limit=None)
+    fast = dataclasses.replace(config, expert=dataclasses.replace(config.expert, max_iterations=settings.fast_iterations,
+                                                                  time_limit=None))
     makespans = []
     for k, t in enumerate(range(0, len(policy_moves), settings.window)):
         solution = solve(drawn, trajectory[t], fast, seeds.expert_seed + 1 + k, stats)
@@ -258,7 +256,7 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     if not solution.solved:
         return None
     t1, expert_before = time.perf_counter(), stats.expert_seconds
-    replay = _Play(drawn, seeds.expert_seed, settings)  # the policy's steps up to the window, replayed
+    replay = _Play(drawn, seeds.expert_seed, relabelling)  # the policy's steps up to the window, replayed
     for moves in policy_moves[:start]:
         replay.step(moves.astype(np.int64))
     steps = np.asarray(replay.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.expert_steps,
@@ -293,7 +291,7 @@ def relabel_instance(
     sample_budget: int | None,
     stats: ShardStats,
     *,
-    settings: RelabelSettings,
+    relabelling: Relabelling,
 ) -> int:
     """Play, relabel, cap (this episode alone) and write one instance; the samples written.
 
@@ -301,5 +299,5 @@ def relabel_instance(
     policy's and the expert's, and the relabelled steps as the kept ones. Its instance row sums
     the costs of the expert's plans from the kept relabel points (and their lower bounds, so
     SoC / LB stays a ratio)."""
-    episode = settings.episode_maker()(map_type, seeds, config, benchmark_hashes, stats)
+    episode = relabelling.episode_maker()(map_type, seeds, config, benchmark_hashes, stats)
     return write_alone(writer, episode, config, sample_budget, stats)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import storage
-from pipeline.config import FIELD_NAMES, GenerateConfig
+from pipeline.config import STORED_DEFAULTS, GenerateConfig
 from pipeline.shard_plan import plan_shards
 from pipeline.stats import ShardStats, stats_by_map_type, summary_table
 from storage.manifest import MANIFEST_NAME
@@ -31,8 +31,7 @@ def _load_manifest(dataset: str | Path) -> storage.Manifest:
 def planned_shards(content: dict[str, Any]) -> list[str] | None:
     """The names of the shards the dataset's config plans (None if it is not a pipeline config)."""
     try:
-        fields = {k: v for k, v in content.items() if k in FIELD_NAMES and k != "benchmark"}
-        config = GenerateConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        config = GenerateConfig.from_dict({k: v for k, v in content.items() if k in STORED_DEFAULTS and k != "benchmark"})
         return [spec.name for spec in plan_shards(config)]
     except (TypeError, ValueError, KeyError):
         return None

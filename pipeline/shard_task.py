@@ -192,10 +192,10 @@ def solve(drawn: DrawnInstance, starts: np.ndarray, config: GenerateConfig, seed
     t0 = time.perf_counter()
     solution = expert.solve(
         drawn.instance.grid, starts, drawn.instance.goals,
-        time_limit=config.time_limit,
+        time_limit=config.expert.time_limit,
         seed=seed,
-        mode=config.expert,
-        max_iterations=config.max_iterations,
+        mode=config.expert.mode,
+        max_iterations=config.expert.max_iterations,
         distances=drawn.distances,
     )  # fmt: skip
     stats.expert_seconds += time.perf_counter() - t0

@@ -17,9 +17,9 @@ def test_a_variant_appends_its_settings_to_every_fit(tmp_path):
     config, settings = loop_study.STUDIES["options"]["future_actions"]
     overrides = loop_study.variant_overrides(config, settings, ["rounds=1"], flags)
     plan = dagger.load_plan(str(config), overrides, flags)
-    assert list(plan["train.set"]) == [*base["train.set"], "loss.future_actions=[4,2,1]"]
-    assert plan["round.set"] == base["round.set"] and plan["rounds"] == 1
-    assert plan.identity() != base.identity()
+    assert plan.settings.train.settings == {**base.settings.train.settings, "loss.future_actions": [4, 2, 1]}
+    assert plan.settings.round == base.settings.round and plan.settings.rounds == 1
+    assert plan.identity != base.identity
     assert loop_study.variant_overrides(config, [], ["rounds=1"], flags) == ["rounds=1"]
 
 

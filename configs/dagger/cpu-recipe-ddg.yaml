@@ -10,21 +10,35 @@ name: cpu-recipe-ddg
 out: runs/dagger/cpu-recipe-ddg
 seed: 0
 expert:
-  set: ["maps=mazes,random,house", "mix=0.4,0.4,0.2", "agents=8,16,24,32,48,64", "instances=3000",
-        "shard_instances=50", "max_wait_fraction=0.2", "max_iterations=2000", "format=zarr", "seed=7"]
+  settings:
+    maps: [mazes, random, house]
+    mix: [0.4, 0.4, 0.2]
+    agents: [8, 16, 24, 32, 48, 64]
+    instances: 3000
+    shard_instances: 50
+    max_wait_fraction: 0.2
+    expert: {max_iterations: 2000}
+    format: [zarr]
+    seed: 7
 train:
   config: configs/train/quick.yaml
-  set: ["validation.every_n_steps=0", "optim.warmup_steps=100"]
+  settings: {validation.every_n_steps: 0, optim.warmup_steps: 100}
   steps: 2000
 rounds: 6
 round:
   mode: aggregate
   steps: 1200
-  set: ["optim.lr=1.0e-3", "optim.min_lr=1.0e-4", "optim.warmup_steps=20"]
+  settings: {optim.lr: 1.0e-3, optim.min_lr: 1.0e-4, optim.warmup_steps: 20}
 relabel:
   instances: 800
-  set: ["maps=random,mazes", "mix=0.5,0.5", "agents=16,24,32", "max_iterations=2000",
-        "max_wait_fraction=0.3", "shard_instances=20", "format=zarr"]
+  settings:
+    maps: [random, mazes]
+    mix: [0.5, 0.5]
+    agents: [16, 24, 32]
+    expert: {max_iterations: 2000}
+    max_wait_fraction: 0.3
+    shard_instances: 20
+    format: [zarr]
   mode: ddg
   window: 16
   jump: 3

@@ -12,17 +12,24 @@ init:
   checkpoint: runs/dagger/cpu-recipe/policy.ckpt
 train:
   config: configs/train/quick.yaml
-  set: ["validation.every_n_steps=0"]
+  settings: {validation.every_n_steps: 0}
 rounds: 5
 round:
   mode: fine_tune
   window: 2
   steps: 1200
-  set: ["optim.lr=1.0e-3", "optim.min_lr=1.0e-4", "optim.warmup_steps=20"]
+  settings: {optim.lr: 1.0e-3, optim.min_lr: 1.0e-4, optim.warmup_steps: 20}
 relabel:
   instances: 800
-  set: ["maps=random,mazes", "mix=0.5,0.5", "agents=16,24,32,48,64", "max_iterations=2000",
-        "max_wait_fraction=0.3", "shard_instances=20", "format=zarr", "seed=50000"]
+  settings:
+    maps: [random, mazes]
+    mix: [0.5, 0.5]
+    agents: [16, 24, 32, 48, 64]
+    expert: {max_iterations: 2000}
+    max_wait_fraction: 0.3
+    shard_instances: 20
+    format: [zarr]
+    seed: 50000
   every: 4
   horizon: 4
   stuck: 0

@@ -9,10 +9,11 @@ mix: [0.6, 0.2, 0.2]          # share of each map type, in `maps` order (LC-MAPF
 samples: 4096                 # one sample = one timestep of one instance, with all its agents
 instances: null               # or a target in kept instances (then set samples: null)
 agents: [16, 24, 32, 48, 64]  # each instance draws its agent count from this list
-expert: lacam*                # lacam* (anytime), lacam (first solution) or pibt
-max_iterations: 10000         # expert budget per instance in planner iterations: deterministic (same
+expert:
+  mode: lacam*                # lacam* (anytime), lacam (first solution) or pibt
+  max_iterations: 10000       # budget per instance in planner iterations: deterministic (same
                               # seed -> identical shards on any machine); ~lacam3 at 1 s quality
-time_limit: null              # or a wall-clock budget in seconds (then set max_iterations: null)
+  time_limit: null            # or a wall-clock budget in seconds (then set max_iterations: null)
 max_episode_steps: 128        # the episode length: a longer plan is dropped or cut (too_long)
 too_long: drop                # drop, or cut: keep its first max_episode_steps steps
 max_wait_fraction: null       # e.g. 0.2: drop the most wait-heavy timesteps until waits <= 20%

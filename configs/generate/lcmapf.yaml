@@ -14,7 +14,7 @@
 # authors' expert") and train as well as 10,000 ("What the expert's budget buys"; 1,000 trains
 # worse). A dataset started with the earlier recipe (agents 16-64, 128 steps dropped, the cap per
 # instance) continues with --set agents=16,24,32,48,64 --set max_episode_steps=128 --set
-# too_long=drop --set wait_cap_scope=instance (and --set max_iterations=10000 before issue 16).
+# too_long=drop --set wait_cap_scope=instance (and --set expert.max_iterations=10000 before issue 16).
 # On disk (measured at the earlier agent counts: docs/BENCHMARKS.md, "Paper scale"): ~415 B
 # per agent row in the uncompressed webdataset tars, ~3.2 B in the zarr shards of schema 2.
 
@@ -23,9 +23,10 @@ mix: [0.6, 0.2, 0.2]
 samples: 23500000
 instances: null
 agents: [32]                 # the authors' dataset generator: 32 agents (750 M pairs / 23.5 M samples)
-expert: lacam*
-max_iterations: 3000
-time_limit: null
+expert:
+  mode: lacam*
+  max_iterations: 3000
+  time_limit: null
 max_episode_steps: 256        # the authors' episodes: 256 steps ...
 too_long: cut                 # ... a longer plan cut there, its prefix kept
 max_wait_fraction: 0.2

@@ -73,3 +73,21 @@ def test_a_full_disk_mid_shard_keeps_the_finished_shards(undisturbed, tmp_path, 
     monkeypatch.delenv(SHARD_FAULT_ENV_VAR)  # the disk has room again
     assert run_main(args) == 0
     assert shard_contents(out) == shard_contents(undisturbed)
+
+
+@pytest.mark.heavy
+def test_ctrl_c_after_the_last_shard_before_the_summary_exits_130_with_its_line(tmp_path):
+    """Every shard made and checked, the summary not yet printed (it was exit 1 with no message)."""
+    out = tmp_path / "data"
+    args = ["generate", "--maps", "random", "--instances", "1", "--agents", "4", "--max-iterations", "300",
+            "--workers", "1", "--out", str(out)]
+    log = tmp_path / "interrupted.log"
+    process = start_cli(args, log, env={ENV_VAR: "generate:summary=interrupt"})
+    try:
+        assert process.wait(timeout=300) == 130, log.read_text()[-3000:]
+    finally:
+        kill_session(process.pid)
+    lines = log.read_text().splitlines()
+    assert lines[-1] == "interrupted: pipeline generate; re-run the same command to continue", lines[-5:]
+    assert not any("Traceback" in line for line in lines)
+    assert run_main(args) == 0 and storage.verify(out).ok  # the dataset was whole: the re-run only reports it

@@ -1,6 +1,7 @@
-"""`pipeline dagger`: bad settings refused before any work; the loop end to end, resumed
-after a SIGTERM and after a failed stage without redoing the finished ones, and its exported
-policy; another config into the same folder refused."""
+"""`pipeline dagger`: bad settings refused before any work (a stage setting's by its own line);
+the loop end to end, resumed after a SIGTERM and after a failed stage without redoing the
+finished ones, and its exported policy; another config into the same folder refused; a loop
+started before stage settings were mappings resumes."""
 
 from __future__ import annotations
 
@@ -12,16 +13,18 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import dagger
+from mapf.config import ConfigError
+from pipeline import dagger, dagger_report
 
 from pipeline_helpers import COMMON, run_main
 
 # The smallest loop that exercises every stage: a reused expert dataset, one round, tiny fits.
 TINY = ["--workers", "1", "--threads", "1", "--set", "train.steps=4", "--set", "round.steps=2", "--set", "rounds=1",
-        "--set", "relabel.instances=4", "--set", 'relabel.set=["maps=random","agents=4,6","max_iterations=300",'
-        '"shard_instances=4","format=zarr"]', "--set", "select.instances=1", "--set", "select.agents=4",
-        "--set", "select.map_types=random", "--set", "select.candidates=2", "--set", "select.max_episode_steps=32",
-        "--set", 'train.set=["validation.every_n_steps=0","data.batch_size=2"]']
+        "--set", "relabel.instances=4", "--set", "relabel.settings={maps: random, agents: [4, 6], "
+        "expert.max_iterations: 300, shard_instances: 4, format: zarr}", "--set", "select.instances=1",
+        "--set", "select.agents=4", "--set", "select.map_types=random", "--set", "select.candidates=2",
+        "--set", "select.max_episode_steps=32",
+        "--set", "train.settings={validation.every_n_steps: 0, data.batch_size: 2}"]
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +40,10 @@ def expert_data(tmp_path_factory) -> Path:
     (["--set", "round.mode=mixed"], "--set round.mode: unknown mode 'mixed'"),
     (["--set", "select.map_types=forest"], "unknown map type 'forest'"),
     (["--set", "expert.data=/nonexistent"], "--set expert.data: not a dataset"),
-    (["--set", 'relabel.set=["agents=0"]'], "--set relabel.set: --set agents: must be at least 1, got 0"),
-    (["--set", 'train.set=["optim.lr=fast"]'], "--set train.set: --set optim.lr: expected a number, got 'fast'"),
+    (["--set", "relabel.settings={agents: 0}"], "--set relabel.settings.agents: must be at least 1, got 0"),
+    (["--set", "train.settings={optim: {lr: fast}}"], "--set train.settings.optim.lr: expected a number, got 'fast'"),
+    (["--set", "train.settings=[optim.lr=1]"], "--set train.settings: expected a mapping of settings (key: value)"),
+    (["--set", 'relabel.set=["agents=4"]'], "--set relabel.set=[\"agents=4\"]: 'relabel.set' is now 'relabel.settings'"),
     (["--set", "train.config=absent.yaml"], "--set train.config: absent.yaml: no such file, nor a packaged train config"),
     (["--set", "relabel.stuck=9"], "--set relabel.stuck: must be at most 5, got 9"),
     (["--set", "init.checkpoint=/nonexistent.ckpt"], "--set init.checkpoint: /nonexistent.ckpt: no such checkpoint"),
@@ -78,15 +83,17 @@ def test_a_stage_in_progress_resumes_with_the_config_it_started_with(tmp_path, m
         raise dagger.Interrupted("stopped")
 
     monkeypatch.setattr(dagger, "_generate", interrupted)
-    plan = dagger.load_plan(None, ['expert.set=["instances=6","max_iterations=300"]'],
+    plan = dagger.load_plan(None, ["expert.settings={instances: 6, expert: {max_iterations: 300}}"],
                             {"out": str(tmp_path / "loop"), "workers": 2, "threads": None})
     with pytest.raises(dagger.Interrupted):
         dagger.Loop(plan).run()
-    upgraded = dataclasses.replace(plan, expert=dataclasses.replace(plan.expert, schema=1, max_iterations=9, workers=1))
+    expert = plan.expert_config
+    upgraded = dataclasses.replace(plan, expert_config=dataclasses.replace(
+        expert, schema=1, expert=dataclasses.replace(expert.expert, max_iterations=9), workers=1))
     with pytest.raises(dagger.Interrupted):
         dagger.Loop(upgraded).run()
     first, resumed = started
-    assert (first.schema, first.max_iterations, first.workers) == (2, 300, 2)
+    assert (first.schema, first.expert.max_iterations, first.workers) == (2, 300, 2)
     assert resumed == dataclasses.replace(first, workers=1)
     assert dagger.read_state(plan.out)["configs"]["expert"]["schema"] == 2
 
@@ -97,7 +104,8 @@ def test_the_loop_runs_resumes_after_a_failed_stage_and_refuses_another_config(t
     out = tmp_path / "loop"
     argv = ["dagger", "--out", str(out), "--set", f"expert.data={expert_data}", *TINY]
     with monkeypatch.context() as patch:  # a SIGTERM while the first candidate plays
-        patch.setattr(dagger, "held_out_success", lambda plan, checkpoint: os.kill(os.getpid(), signal.SIGTERM))
+        patch.setattr(dagger_report, "held_out_success",
+                      lambda select, workers, checkpoint: os.kill(os.getpid(), signal.SIGTERM))
         assert run_main(argv) == 130
     assert "round 0's selection was interrupted (0 of 2 candidates scored)" in capsys.readouterr().err
     assert sorted(json.loads((out / "dagger.json").read_text())["stages"]) == ["expert", "round_0/fit"]
@@ -177,3 +185,43 @@ def _check_exported_policy(out: Path, chosen: Path) -> None:
     recipe = json.loads(text)
     assert str(out) not in text and recipe["result"]["chosen"].startswith("round_")
     assert recipe["commit"] and recipe["identity"] and recipe["settings"]["rounds"] == 1
+
+
+def test_a_stage_settings_error_names_the_items_own_file_and_line(tmp_path, capsys):
+    config = tmp_path / "loop.yaml"
+    config.write_text("rounds: 1\nrelabel:\n  settings:\n    maps: [random]\n    agents: [4, 0]\n"
+                      "train:\n  settings:\n    optim:\n      lrr: 1.0\n")
+    for text, message in (
+            (None, "loop.yaml:5: relabel.settings.agents: must be at least 1, got 0"),
+            ("relabel:\n  settings: {maps: [random], max_iterations: 9}\n",
+             "loop.yaml:2: relabel.settings.max_iterations: 'max_iterations' is now 'expert.max_iterations'"),
+            ("train:\n  settings:\n    optim:\n      lrr: 1.0\n",
+             "loop.yaml:4: train.settings.optim.lrr: unknown setting 'optim.lrr' (did you mean 'optim.lr'?)"),
+            ("expert:\n  set: [seed=1]\n", "loop.yaml:2: 'expert.set' is now 'expert.settings'")):
+        if text is not None:
+            config.write_text(text)
+        assert run_main(["dagger", "--config", str(config), "--out", str(tmp_path / "loop")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"error: {config.parent}/{message}", err
+
+
+@pytest.mark.parametrize("name, config", [("embedded", None), ("cpu-recipe", "configs/dagger/cpu-recipe.yaml")])
+def test_a_loop_started_when_stage_settings_were_lists_resumes(tmp_path, monkeypatch, name, config):
+    """dagger.json as the code before the mappings wrote it (its settings' KEY=VALUE lists and
+    their identity): the same loop, now written as mappings, resumes its finished stages; a
+    changed setting is still another loop."""
+    out = tmp_path / "loop"
+    out.mkdir()
+    fixture = Path(__file__).parent / "fixtures" / f"dagger-state-before-mappings-{name}.json"
+    (out / "dagger.json").write_text(fixture.read_text())
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    flags = {"out": str(out), "workers": 1, "threads": None}
+    plan = dagger.load_plan(config, [], flags)
+    loop = dagger.Loop(plan)
+    assert loop.stage("expert", lambda: pytest.fail("a finished stage ran again"))["wall_s"] == 12.5
+    loop.stage("round_0/fit", lambda: {"steps": 0})  # the next stage's record
+    state = dagger.read_state(out)
+    assert state["identity"] == plan.identity != json.loads(fixture.read_text())["identity"]  # today's from now on
+    assert dagger.load_plan(config, [], flags).identity == plan.identity
+    with pytest.raises(ConfigError, match="holds a DAgger loop of another config"):
+        dagger.load_plan(config, ["relabel.every=2"], flags)

@@ -13,9 +13,10 @@ import expert
 import mapf
 import storage
 from pipeline import relabel
-from pipeline.config import ConfigError, GenerateConfig
+from pipeline.config import ExpertSettings, GenerateConfig
 from pipeline.filters import distinct_samples
-from pipeline.relabel import RelabelSettings, ddg_episode, worst_window
+from pipeline.relabel import Relabelling, ddg_episode, worst_window
+from pipeline.relabel_settings import RelabelSettings
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.shard_task import draw_instance
 from pipeline.stats import ShardStats
@@ -51,17 +52,17 @@ class StallingExpert:
 
 def test_ddg_relabels_the_window_where_the_policy_stalls_with_the_experts_steps(monkeypatch):
     # Two agents: every plan the expert finds has the shortest makespan, so the jumps are exact.
-    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(2,), max_iterations=300, max_episode_steps=60)
+    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(2,), expert=ExpertSettings(max_iterations=300), max_episode_steps=60)
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
     drawn = draw_instance("random", seeds, config, frozenset(), ShardStats())
     first = expert.solve(drawn.instance.grid, drawn.instance.starts, drawn.instance.goals, seed=0, max_iterations=300)
     assert first.makespan >= 10
     policy = StallingExpert(np.asarray(first.paths), stall=4, length=4)
     monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample, compile: policy)
-    settings = RelabelSettings("unused.ckpt", "0" * 64, mode="ddg", window=4, jump=3, expert_steps=5,
-                               fast_iterations=300)
+    settings = Relabelling("unused.ckpt", "0" * 64, RelabelSettings(mode="ddg", window=4, jump=3, expert_steps=5,
+                                                                    fast_iterations=300))
     stats = ShardStats()
-    episode = ddg_episode("random", seeds, config, frozenset(), stats, settings=settings)
+    episode = ddg_episode("random", seeds, config, frozenset(), stats, relabelling=settings)
 
     # The makespan from step 8 is 4 steps later than from step 4: window [4, 8) is relabelled.
     start = 4
@@ -75,8 +76,8 @@ def test_ddg_relabels_the_window_where_the_policy_stalls_with_the_experts_steps(
     assert stats.tried == len(range(0, first.makespan + 4, 4)) + 1
 
     calm = ShardStats()  # a threshold the jump does not pass: nothing is relabelled, and that is counted
-    high = RelabelSettings("unused.ckpt", "0" * 64, mode="ddg", window=4, jump=4, fast_iterations=300)
-    assert ddg_episode("random", seeds, config, frozenset(), calm, settings=high) is None and calm.no_jump == 1
+    high = Relabelling("unused.ckpt", "0" * 64, RelabelSettings(mode="ddg", window=4, jump=4, fast_iterations=300))
+    assert ddg_episode("random", seeds, config, frozenset(), calm, relabelling=high) is None and calm.no_jump == 1
 
 
 def test_repeated_samples_are_dropped_by_their_hash():
@@ -94,18 +95,12 @@ def test_repeated_samples_are_dropped_by_their_hash():
     assert distinct_samples(obs[[0, 0, 1]], adj[[0, 0, 1]]).tolist() == [0, 2]
 
 
-def test_ddg_settings_are_checked_and_stored_and_periodic_ones_stay_as_they_were(tmp_path):
-    periodic = RelabelSettings("x", "0")
+def test_ddg_settings_are_stored_and_periodic_ones_stay_as_they_were():
+    periodic = Relabelling("x", "0")
     assert periodic.content() == {"checkpoint_sha256": "0", "every": 4, "horizon": 4, "sample": True}
-    ddg = RelabelSettings("x", "0", mode="ddg", share=0.25).content()
+    ddg = Relabelling("x", "0", RelabelSettings(mode="ddg", share=0.25)).content()
     assert ddg == {"checkpoint_sha256": "0", "sample": True, "mode": "ddg", "window": 16, "jump": 3,
                    "expert_steps": 32, "fast_iterations": 400, "share": 0.25}
-    for kwargs, message in (({"mode": "dagger"}, "--mode must be one of periodic, ddg"),
-                            ({"share": 1.0}, "--share must be between 0 and 1"),
-                            ({"window": 0}, "--window must be at least 1"),
-                            ({"jump": -1}, "--jump must be at least 0")):
-        with pytest.raises(ConfigError, match=message):
-            RelabelSettings.create(tmp_path / "x.ckpt", 4, 4, True, **kwargs)
 
 
 # --- the share of every batch ------------------------------------------------------------------
@@ -185,8 +180,8 @@ def test_a_ddg_loop_runs_from_the_embedded_defaults_and_resumes_after_a_kill(tmp
 
     out = tmp_path / "loop"
     argv = ["dagger", "--out", str(out), *TINY, "--set", "relabel.mode=ddg", "--set", "relabel.share=0.25",
-            "--set", "relabel.fast_iterations=100", "--set", 'expert.set=["maps=random","samples=120",'
-            '"shard_size=60","agents=4,8","max_iterations=300","format=zarr"]']
+            "--set", "relabel.fast_iterations=100", "--set", "expert.settings={maps: random, samples: 120, "
+            "shard_size: 60, agents: [4, 8], expert.max_iterations: 300, format: zarr}"]
     log = tmp_path / "first.log"
     process = start_cli(argv, log)
     deadline = time.monotonic() + 900
@@ -214,24 +209,22 @@ def test_a_ddg_loop_runs_from_the_embedded_defaults_and_resumes_after_a_kill(tmp
     assert run_main(["verify", str(relabelled)]) == 0
 
 
-def test_the_embedded_loop_keeps_its_identity_with_the_ddg_settings_at_their_defaults(tmp_path):
-    from pipeline import dagger
+def test_the_ddg_settings_at_their_defaults_are_no_part_of_a_loops_identity(tmp_path):
+    """So that loops run before them keep their identity."""
+    from mapf.config import flatten
+    from pipeline import dagger, dagger_settings
 
     plan = dagger.load_plan(None, [], {"out": str(tmp_path / "a"), "workers": 1, "threads": None})
     ddg = dagger.load_plan(None, ["relabel.mode=ddg"], {"out": str(tmp_path / "b"), "workers": 1, "threads": None})
-    content = {k: list(v) if isinstance(v, tuple) else v for k, v in plan.values.items()
-               if k not in dagger.RUN_SETTINGS and not k.startswith(tuple(f"relabel.{key}" for key in dagger.DDG_KEYS))}
-    import hashlib
-    import json
-
-    before = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    assert plan.identity() == before != ddg.identity()
+    without = {k: v for k, v in flatten(plan.settings).items() if k not in dagger_settings.LATER_SETTINGS}
+    assert plan.identity == dagger_settings.identity(without, None) != ddg.identity
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--mode", "dagger"], "--mode must be one of periodic, ddg, got 'dagger'"),
-    (["--mode", "ddg", "--expert-steps", "0"], "--expert-steps must be at least 1, got 0"),
-    (["--share", "0"], "--share must be between 0 and 1 (exclusive), got 0.0"),
+    (["--mode", "dagger"], "--mode: unknown relabel mode 'dagger' (choose from periodic, ddg)"),
+    (["--mode", "ddg", "--expert-steps", "0"], "--expert-steps: must be at least 1, got 0"),
+    (["--share", "0"], "--share: must be in (0, 1), got 0"),
+    (["--set", "relabel.jump=-1"], "--set relabel.jump: must be at least 0, got -1"),
 ])
 def test_bad_ddg_flags_of_pipeline_relabel_exit_2_with_one_line(tmp_path, capsys, flags, message):
     out = tmp_path / "relabelled"

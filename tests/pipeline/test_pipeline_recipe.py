@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import storage
-from pipeline.config import ConfigError, GenerateConfig, load_config
+from pipeline.config import ConfigError, ExpertSettings, GenerateConfig, load_config
 from pipeline.filters import WAIT, balanced_timesteps, pooled_timesteps
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.shard_task import ShardJob, WaitCapPool, expert_episode, run_shard
@@ -19,7 +19,7 @@ from pipeline.stats import ShardStats
 
 from pipeline_helpers import REPO, SMALL, shard_contents
 
-RANDOM = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, seed=3)
+RANDOM = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), expert=ExpertSettings(max_iterations=300), seed=3)
 
 
 def _episode(config: GenerateConfig, attempt: int = 0, stats: ShardStats | None = None):

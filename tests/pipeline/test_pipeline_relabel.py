@@ -14,8 +14,9 @@ import mapf
 import storage
 import tokenizer
 from pipeline import relabel
-from pipeline.config import GenerateConfig
-from pipeline.relabel import RelabelSettings, relabel_instance
+from pipeline.config import ExpertSettings, GenerateConfig
+from pipeline.relabel import Relabelling, load_relabel, relabel_instance
+from pipeline.relabel_settings import RelabelSettings
 from pipeline.seeds import InstanceSeeds, instance_seed
 from pipeline.shard_task import draw_instance
 from pipeline.stats import ShardStats
@@ -43,13 +44,13 @@ class RecordingWriter:
         return 0
 
 
-def relabelled(root: Path, schema_version: int, settings: RelabelSettings, config: GenerateConfig,
+def relabelled(root: Path, schema_version: int, settings: Relabelling, config: GenerateConfig,
                seeds: InstanceSeeds) -> list[dict]:
     """The samples of one relabelled episode, written to a one-shard dataset and read back."""
     manifest = storage.Manifest.create(root, {"test": "relabel"}, val_fraction=0.0, schema_version=schema_version)
     writer = storage.ShardWriter(root, "episode", formats=("zarr",), schema_version=schema_version,
                                  attrs={"tokenizer_version": TOKENIZER_VERSION, "config_hash": manifest.config_hash})
-    written = relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
+    written = relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), relabelling=settings)
     manifest.add_shard(writer.close())
     dataset = storage.open_dataset(root)
     assert written == len(dataset)
@@ -58,8 +59,8 @@ def relabelled(root: Path, schema_version: int, settings: RelabelSettings, confi
 
 def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkeypatch, tmp_path):
     monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample, compile: WaitingPolicy())
-    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=40)
-    settings = RelabelSettings("unused.ckpt", "0" * 64, every=3, horizon=2)
+    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), expert=ExpertSettings(max_iterations=300), max_episode_steps=40)
+    settings = Relabelling("unused.ckpt", "0" * 64, RelabelSettings(every=3, horizon=2))
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
     samples = relabelled(tmp_path / "v1", 1, settings, config, seeds)
     assert len(samples) > 4 and all(s["instance"]["seed"] == seeds.seed for s in samples)
@@ -88,11 +89,6 @@ def test_samples_are_the_experts_moves_from_the_states_the_policy_reached(monkey
     for v1, v2 in zip(samples, relabelled(tmp_path / "v2", 2, settings, config, seeds), strict=True):
         for key in ("obs", "action", "adj", "t"):
             np.testing.assert_array_equal(v1[key], v2[key])
-
-
-def test_every_and_horizon_must_be_positive(tmp_path):
-    with pytest.raises(ValueError, match="--every must be at least 1"):
-        RelabelSettings.create(tmp_path / "x.ckpt", every=0, horizon=1, sample=True)
 
 
 @pytest.fixture(scope="module")
@@ -149,18 +145,37 @@ def by_shard(path: Path) -> dict[str, list[dict]]:
 @pytest.mark.parametrize("arguments, message", [
     (["--checkpoint", "absent.ckpt", "--out", "OUT"], "--checkpoint absent.ckpt: no such file"),
     (["--checkpoint", "NOT_A_CHECKPOINT", "--out", "OUT"], "not a usable training checkpoint"),
-    (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every must be at least 1"),
-    (["--checkpoint", "CKPT", "--out", "OUT", "--stuck", "6"], "--stuck must be in 0..5"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--every", "0"], "--every: must be at least 1, got 0"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--set", "relabel.every=0"], "--set relabel.every: must be at least 1"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--stuck", "6"], "--stuck: must be at most 5, got 6"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--config", "YAML"], "relabel.yaml:2: relabel.horizon: must be at least 1"),
+    (["--checkpoint", "CKPT", "--out", "OUT", "--set", "relabel.evry=2"], "unknown setting 'relabel.evry' (did you "
+                                                                         "mean 'relabel.every'?)"),
     (["--checkpoint", "CKPT"], "needs --out DIR"),
+    (["--out", "OUT"], "needs --checkpoint CKPT"),
 ])
 def test_bad_input_exits_2_with_one_line(checkpoint, tmp_path, capsys, arguments, message):
     not_a_checkpoint = tmp_path / "text.ckpt"
     not_a_checkpoint.write_text("hello")
-    names = {"OUT": str(tmp_path / "out"), "CKPT": str(checkpoint), "NOT_A_CHECKPOINT": str(not_a_checkpoint)}
+    (tmp_path / "relabel.yaml").write_text("relabel:\n  horizon: 0\n")
+    names = {"OUT": str(tmp_path / "out"), "CKPT": str(checkpoint), "NOT_A_CHECKPOINT": str(not_a_checkpoint),
+             "YAML": str(tmp_path / "relabel.yaml")}
     assert run_main(["relabel", *[names.get(a, a) for a in arguments]]) == 2
     error = capsys.readouterr().err.strip()
     assert message in error and len(error.splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_relabels_settings_come_from_the_config_file_set_and_flags_each_overriding_the_last(checkpoint, tmp_path):
+    path = tmp_path / "relabel.yaml"
+    path.write_text(f"out: {tmp_path / 'out'}\nrelabel:\n  checkpoint: {checkpoint}\n  every: 6\n  horizon: 3\n"
+                    "  mode: ddg\n")
+    config, relabelling = load_relabel(str(path), {"relabel.horizon": "5"}, ["relabel.every=8", "relabel.window=4"])
+    assert relabelling.settings == RelabelSettings(every=8, horizon=5, mode="ddg", window=4)
+    assert relabelling.checkpoint == str(checkpoint) and relabelling.checkpoint_sha256 == file_sha256(checkpoint)
+    assert config.out == str(tmp_path / "out") and config.neighbours == "path"  # the policy's rule
+    _, sampled = load_relabel(str(path), {"relabel.sample": False}, [])
+    assert sampled.settings.sample is False and sampled.settings.every == 6
 
 
 class BlockedPolicy(WaitingPolicy):
@@ -174,20 +189,20 @@ class BlockedPolicy(WaitingPolicy):
 
 def test_stuck_ends_the_policys_turn_when_an_agent_off_its_goal_has_not_moved(monkeypatch):
     monkeypatch.setattr(relabel, "_policy", lambda checkpoint, sample, compile: BlockedPolicy())
-    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), max_iterations=300, max_episode_steps=30)
+    config = GenerateConfig(maps=("random",), mix=(1.0,), agents=(8,), expert=ExpertSettings(max_iterations=300), max_episode_steps=30)
     seeds = InstanceSeeds.from_seed(instance_seed(3, "random", 0, 0))
     steps = {}
     for stuck in (0, 2):
         writer = RecordingWriter()
-        settings = RelabelSettings("unused.ckpt", "0" * 64, every=10, horizon=1, stuck=stuck)
-        relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), settings=settings)
+        settings = Relabelling("unused.ckpt", "0" * 64, RelabelSettings(every=10, horizon=1, stuck=stuck))
+        relabel_instance(writer, "random", seeds, config, frozenset(), None, ShardStats(), relabelling=settings)
         steps[stuck] = writer.keep
     # Agent 0 starts off its goal and waits: without `stuck` the expert comes every 10 policy
     # steps; with stuck=2 after 2 (when the expert has just moved agent 0, after 2 more).
     assert steps[0][:2] == [10, 21]
     assert steps[2][:2] == [2, 5]
-    assert RelabelSettings("x", "0", stuck=2).content()["stuck"] == 2
-    assert "stuck" not in RelabelSettings("x", "0").content()  # configs made before the option stay valid
+    assert Relabelling("x", "0", RelabelSettings(stuck=2)).content()["stuck"] == 2
+    assert "stuck" not in Relabelling("x", "0").content()  # configs made before the option stay valid
 
 
 def test_relabel_workers_compile_the_policy_from_enough_episodes_each():
