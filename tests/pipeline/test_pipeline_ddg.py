@@ -4,6 +4,7 @@ share of every batch the relabelled data then takes (storage.MixedStream), resum
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -130,12 +131,13 @@ def _agents_per_sample(batch: dict) -> list[int]:
 
 @pytest.mark.parametrize("workers", [0, 2])
 def test_the_relabelled_data_takes_its_share_of_every_batch_and_resumes_exactly(tmp_path, workers):
+    from training.config import DataConfig
     from training.data import ShardDataModule
 
     expert_data = _dataset(tmp_path / "expert", agents=3, samples=300, share=None)
     relabelled = _dataset(tmp_path / "ddg", agents=5, samples=60, share=0.25)
-    data = {"path": [str(expert_data), str(relabelled)], "format": "zarr", "shuffle_buffer": 64,
-            "batch_size": 8, "num_workers": workers}
+    data = DataConfig(path=[str(expert_data), str(relabelled)], format="zarr", shuffle_buffer=64, batch_size=8,
+                      num_workers=workers)
 
     def loader() -> storage.StreamLoader:
         module = ShardDataModule(data, seed=1)
@@ -155,7 +157,7 @@ def test_the_relabelled_data_takes_its_share_of_every_batch_and_resumes_exactly(
     for expected, batch in zip(batches[7:], resumed):
         assert torch_equal(expected, batch["obs"])
 
-    alone = ShardDataModule({**data, "path": [str(relabelled)]}, seed=1)  # nothing to take a share of
+    alone = ShardDataModule(dataclasses.replace(data, path=[str(relabelled)]), seed=1)  # nothing to take a share of
     alone.setup("fit")
     assert isinstance(alone.train_stream, storage.ShardStream)
 
