@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from mapf.cli_util import fail
+from mapf.interrupts import run_interruptible
 
 EXIT_FAILED = 1  # stopped by the machine (a full disk) after training began, not by bad input
 
@@ -91,7 +92,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv and argv[0] in SUBCOMMANDS else ""  # "": the subcommands' names only
     args = build_parser(command).parse_args(argv)
-    return args.run(args)
+    # An interrupt at any moment: one line, exit 130. training fit's first Ctrl-C or SIGTERM
+    # during training is its own: the step finishes, last.ckpt is saved, exit 0 (callbacks.py).
+    return run_interruptible(lambda: args.run(args), f"training {args.command}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """`training fit` as a library: `fit(...)` checks everything (`plan_fit`), then builds the
 Lightning trainer from the settings and runs it (`run_fit`); it returns a `FitResult` or raises
-`ConfigError` / `FitError` (bad input, before any work) or `FitStopped` (a fault after training
-began), and never exits the process."""
+`ConfigError` / `FitError` (bad input, before any work), `FitStopped` (a fault after training
+began) or `mapf.interrupts.Interrupted` (stopped at once), and never exits the process."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import TensorBoardLogger
 
 from mapf.config import items
+from mapf.interrupts import Interrupted
 from mapf.io_util import output_folder_problem
 from storage import ShardError, StorageError
 from storage.manifest import load_all
@@ -226,7 +227,15 @@ def run_fit(plan: FitPlan) -> L.Trainer:
         module.model.load_state_dict(model_from_checkpoint(config.init_from).state_dict())
     datamodule = ShardDataModule(config.data, config.seed, len(config.loss.future_actions) - 1)
     trainer = build_trainer(plan)
-    trainer.fit(module, datamodule=datamodule, ckpt_path=plan.target.resume_from)
+    try:
+        trainer.fit(module, datamodule=datamodule, ckpt_path=plan.target.resume_from)
+    except SystemExit:
+        # Lightning ends a Ctrl-C or SIGTERM inside fit (before the run's own handler takes over
+        # at the first step, or a second Ctrl-C) with sys.exit(1), the other ranks stopped.
+        if not trainer.interrupted:
+            raise
+        raise Interrupted(f"training fit of {plan.target.version_dir} before its next checkpoint "
+                          f"(continue: {plan.continue_hint})") from None
     return trainer
 
 

@@ -32,7 +32,6 @@ from tokenizer.vocab import NEIGHBOUR_RULES
 
 SUITE = "large-scale"
 EPISODES_FILE = "episodes.jsonl"
-EXIT_INTERRUPTED = 130
 # The fields that name an episode: a row whose fields differ (another checkpoint, step cap or
 # sampling) is another episode, kept in the file and not reused.
 KEY_FIELDS = ("size", "density", "agents", "map", "seed", "max_steps", "sampling", "neighbours", "history",
@@ -164,7 +163,8 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Entry point of `training scale`: 0, 2 for bad input (nothing played), 130 on Ctrl-C."""
+    """Entry point of `training scale`: 0, or 2 for bad input (nothing played); Ctrl-C raises
+    `Interrupted` (training.cli: exit 130)."""
     try:
         values = resolve_values(args)  # a bad setting is refused before torch loads
         from training.large_scale_play import prepare, run
@@ -172,8 +172,5 @@ def main(args: argparse.Namespace) -> int:
         settings = prepare(values)
     except config.ConfigError as error:
         fail("; ".join(line.strip() for line in str(error).splitlines() if line.strip()))
-    try:
-        run(settings)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    run(settings)
     return 0

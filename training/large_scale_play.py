@@ -25,6 +25,7 @@ from evaluation.runner import episode_seed
 from evaluation.settings import EvaluationInputError
 from evaluation.variants import checkpoint_problem
 from mapf import config
+from mapf.interrupts import Interrupted
 from mapf.io_util import atomic_write_text
 from training.large_scale import EPISODES_FILE, KEY_FIELDS, SUITE, format_table, summarize
 from training.policy import ModelPolicy, Policy
@@ -242,10 +243,7 @@ def run(settings: Settings) -> list[dict[str, Any]]:
                       f"{row['ISR']:.3f} at goal, {row['step_s']:.3f} s/step (model {row['model_s_per_step']:.3f}, "
                       f"rest {row['rest_s_per_step']:.3f})", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
-        finished = sum(key in done for key in keys)
-        print(f"interrupted: {finished} of {len(keys)} episodes are in {path}; run the same command again to resume",
-              file=sys.stderr)
-        raise
+        raise Interrupted(f"{sum(key in done for key in keys)} of {len(keys)} episodes are in {path}") from None
     played = [done[key] for key in keys]
     summary = summarize(played, settings.values)
     text = format_table(summary)

@@ -12,6 +12,7 @@ import torch
 import training.large_scale as large_scale
 import training.large_scale_play as large_scale_play
 from mapf import config
+from mapf.interrupts import EXIT_INTERRUPTED
 from training.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +90,7 @@ def test_an_interrupted_run_resumes_per_episode(tmp_path, capsys, monkeypatch):
     real = large_scale_play.play_cell
     monkeypatch.setattr(large_scale_play, "play_cell", interrupted)
     fresh = tmp_path / "fresh"
-    assert scale(fresh) == large_scale.EXIT_INTERRUPTED
+    assert scale(fresh) == EXIT_INTERRUPTED
     assert "interrupted: 1 of 4 episodes are in" in capsys.readouterr().err
     assert len(rows(fresh)) == 1
     monkeypatch.setattr(large_scale_play, "play_cell", real)

@@ -312,3 +312,35 @@ def test_the_public_api_is_lazy():
             "assert all(getattr(training, name) for name in training.__all__)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_an_interrupt_that_lightning_sees_is_one_line_and_exit_130(dataset, tmp_path, capsys, monkeypatch):
+    """A Ctrl-C inside the trainer before the run's own handler takes over (or a second one)
+    ends in Lightning's sys.exit(1): fit() raises Interrupted instead, and the command prints
+    one line naming the run and how to continue it, and exits 130."""
+    import lightning as L
+
+    import training.fitting
+    from mapf.interrupts import EXIT_INTERRUPTED, Interrupted
+
+    class CtrlC(L.Callback):
+        def on_train_batch_start(self, *args) -> None:
+            raise KeyboardInterrupt
+
+    build_trainer = training.fitting.build_trainer
+
+    def interrupted_trainer(plan):
+        trainer = build_trainer(plan)
+        trainer.callbacks.append(CtrlC())
+        return trainer
+
+    monkeypatch.setattr(training.fitting, "build_trainer", interrupted_trainer)
+    config = write_config(tmp_path / "tiny.yaml")
+    with pytest.raises(Interrupted, match="training fit of .*version_0 before its next checkpoint"):
+        training.fitting.fit(config, data=dataset, run_dir=tmp_path / "library")
+    capsys.readouterr()
+    assert fit(config, dataset, tmp_path / "runs") == EXIT_INTERRUPTED
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line == (f"interrupted: training fit of {tmp_path / 'runs' / 'tiny' / 'version_0'} before its next "
+                    "checkpoint (continue: the same command with --resume auto (it picks this unfinished run)); "
+                    "re-run the same command to continue")
