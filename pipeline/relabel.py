@@ -127,9 +127,9 @@ class Relabelling:
         return functools.partial(ddg_episode if self.settings.mode == "ddg" else periodic_episode, relabelling=self)
 
 
-@functools.lru_cache(maxsize=2)
 def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
-    """One ModelPolicy per worker process (Ray reuses workers across shard tasks)."""
+    """An episode's ModelPolicy; its Policy is one per checkpoint content in a worker process
+    (training's load_checkpoint; Ray reuses workers across shard tasks)."""
     import torch
 
     from training.policy import ModelPolicy, load_checkpoint
