@@ -124,7 +124,7 @@ class Loop:
         """OUT/policy.ckpt: the chosen checkpoint's weights alone (what `Policy.load`, `training
         evaluate --checkpoint` and `fit --init-from` read, without the optimizer state), and
         OUT/policy.json: how it was made, with paths relative to OUT."""
-        from training.policy import Policy
+        from training import Policy
 
         out, select = self.plan.out, self.plan.settings.select
         Policy.load(result["chosen"]).save(out / POLICY)  # an atomic write
@@ -155,23 +155,20 @@ class Loop:
         return {"path": str(out), "checkpoint": checkpoint}
 
     def _fit(self, k: int, data: list[str], init_from: str | None) -> dict[str, Any]:
-        from training.config import load_config
-        from training.fit import finished_run, plan_fit, run_fit
+        import training
 
         resolved = fit_config(self.plan, k, data, init_from)
-        pinned = self.state.pinned(f"round_{k}/fit", resolved)  # with this run's threads
-        config = load_config(None, mapping={**pinned, "trainer": {**pinned["trainer"], "threads": resolved["trainer"]["threads"]}})
-        fit = dataclasses.replace(plan_fit(config, "auto"),
+        pinned = training.FitConfig.from_dict(self.state.pinned(f"round_{k}/fit", resolved.to_dict()))
+        settings = dataclasses.replace(  # as it began, with this run's threads
+            pinned, trainer=dataclasses.replace(pinned.trainer, threads=resolved.trainer.threads))
+        try:
+            result = training.fit(settings, resume="auto", reuse_finished=True,
                                   continue_hint="the same pipeline dagger command (the loop resumes this fit)")
-        done = finished_run(fit) if fit.target.resume_from is None else None
-        if done is None:
-            print(f"[dagger] training {fit.target.version_dir}" +
-                  (f" (resuming {fit.target.resume_from})" if fit.target.resume_from else ""), file=self.log)
-            trainer = run_fit(fit)
-            if trainer.global_step < config["trainer"]["max_steps"]:
-                raise Interrupted(f"round {k}'s fit stopped at step {trainer.global_step}")
-            done = fit.target.last_checkpoint
-        return {"version_dir": str(done.parent.parent), "steps": config["trainer"]["max_steps"], "data": data}
+        except training.FitStopped as error:
+            raise DaggerError(f"round {k}'s fit: {error}") from None
+        if not result.finished:
+            raise Interrupted(f"round {k}'s fit stopped at step {result.steps}")
+        return {"version_dir": str(result.version_dir), "steps": settings.trainer.max_steps, "data": data}
 
     def _select(self, k: int, candidates: list[tuple[Path, int]], source: str) -> dict[str, Any]:
         """Each candidate checkpoint's held-out success (kept as it is measured), the best one;

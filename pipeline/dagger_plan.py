@@ -11,7 +11,7 @@ import dataclasses
 import hashlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mapf.config import Assignment, ConfigError, Values, build, config_file, flatten, resolve
 from mapf.io_util import output_folder_problem
@@ -19,6 +19,9 @@ from pipeline.config import GenerateConfig
 from pipeline.dagger_settings import RENAMED, SCHEMA, DaggerSettings, identity, resumes
 from pipeline.dagger_state import STATE, read_state
 from pipeline.relabel_settings import SECTION, RelabelSettings
+
+if TYPE_CHECKING:
+    from training import FitConfig
 
 
 @dataclass(frozen=True)
@@ -101,7 +104,7 @@ def _check_dataset(values: Values, key: str) -> None:
 
 
 def _init_checkpoint_path(values: Values) -> Path:
-    from training.support import checkpoint_file
+    from training import checkpoint_file
 
     path = checkpoint_file(values["init.checkpoint"])
     if not path.is_file():
@@ -121,9 +124,9 @@ def _train_config_path(values: Values) -> Path:
         raise values.error("train.config", str(error)) from None
 
 
-def fit_config(plan: Plan, k: int, data: list[str], init_from: str | None) -> dict[str, Any]:
-    """The `training fit` config of round k."""
-    from training.config import load_config
+def fit_config(plan: Plan, k: int, data: list[str], init_from: str | None) -> FitConfig:
+    """The `training fit` settings of round k."""
+    from training import load_settings
 
     settings = plan.settings
     steps = settings.train.steps if k == 0 else settings.round.steps
@@ -133,7 +136,7 @@ def fit_config(plan: Plan, k: int, data: list[str], init_from: str | None) -> di
     if settings.threads:
         overrides.append(f"trainer.threads={settings.threads}")
     flags = {"data": ",".join(data), "run_dir": str(plan.round_dir(k)), "max_steps": steps, "init_from": init_from}
-    return load_config(plan.train_config, overrides, flags)
+    return load_settings(plan.train_config, overrides, flags)
 
 
 def _check_state(plan: Plan) -> None:

@@ -25,7 +25,7 @@ def held_out_success(select: SelectStage, workers: int | None, checkpoint: Path)
     type (decentralised, no shield), played on the loop's Ray workers."""
     from evaluation.runner import EpisodeRunner, Job
     from evaluation.variants import PolicySpec, should_compile
-    from training.policy import build_model_policy
+    from training import build_model_policy
 
     instances = held_out_instances(select)
     workers = workers or os.cpu_count() or 1

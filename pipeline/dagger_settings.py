@@ -38,9 +38,9 @@ def _generate_schema() -> Mapping[str, Setting]:
 
 
 def _training_schema() -> Mapping[str, Setting]:
-    from training.config import SCHEMA
+    from training import FitConfig
 
-    return SCHEMA
+    return dataclass_schema(FitConfig)
 
 
 GENERATE_SETTINGS, TRAINING_SETTINGS = settings_of(_generate_schema), settings_of(_training_schema)

@@ -66,7 +66,7 @@ def load_relabel(path: str | None, flags: dict[str, Any],
                                      values.origin("relabel.checkpoint"))
     config = build(GenerateConfig, values)
     if "neighbours" not in values.given:  # tokenized as the policy observes (its training data)
-        from training.policy import load_checkpoint
+        from training import load_checkpoint
 
         config = dataclasses.replace(config, neighbours=load_checkpoint(relabelling.checkpoint).neighbours)
     return config, relabelling
@@ -84,12 +84,12 @@ class Relabelling:
     @classmethod
     def create(cls, checkpoint: str | Path, settings: RelabelSettings, flag: str = "--checkpoint") -> Relabelling:
         """Raises ConfigError (exit 2) for a missing or unusable checkpoint, named by `flag`."""
-        from training.support import checkpoint_file
+        from training import checkpoint_file
 
         path = checkpoint_file(checkpoint).absolute()
         if not path.is_file():
             raise ConfigError(f"{flag} {checkpoint}: no such file")
-        from training.policy import load_checkpoint
+        from training import load_checkpoint
 
         try:
             load_checkpoint(str(path))
@@ -132,7 +132,7 @@ def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
     (training's load_checkpoint; Ray reuses workers across shard tasks)."""
     import torch
 
-    from training.policy import ModelPolicy, load_checkpoint
+    from training import ModelPolicy, load_checkpoint
 
     torch.set_num_threads(1)  # one Ray CPU per task; a step's batch is small
     return ModelPolicy(load_checkpoint(checkpoint, compile=compile), sample=sample)

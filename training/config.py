@@ -254,9 +254,3 @@ def load_settings(path: str | Path | None, overrides: Iterable[str] = (), flags:
 def build_config(user: dict[str, Any] | None = None, overrides: Iterable[str] = ()) -> FitConfig:
     """The defaults <- a nested dict of settings <- `key=value` overrides, checked (for code and tests)."""
     return load_settings(None, overrides, mapping=user or {})
-
-
-def load_config(path: str | Path | None, overrides: Iterable[str] = (), flags: dict[str, Any] | None = None,
-                mapping: dict[str, Any] | None = None) -> dict[str, Any]:
-    """`load_settings(...).to_dict()`: the nested-dict form pipeline/dagger.py still reads."""
-    return load_settings(path, overrides, flags, mapping).to_dict()

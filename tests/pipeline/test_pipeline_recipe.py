@@ -121,10 +121,10 @@ def test_settings_added_later_leave_older_configs_as_they_were():
 
 
 def test_the_lcmapf_recipe_and_its_training_config_read_the_same_dataset():
-    from training.config import load_config as load_training
+    from training import load_settings
 
     config, _ = load_config(REPO / "configs" / "generate" / "lcmapf.yaml")
     assert (config.agents, config.max_episode_steps, config.too_long) == ((32,), 256, "cut")
     assert (config.max_wait_fraction, config.wait_cap_scope, config.wait_cap_pool) == (0.2, "pooled", 2000)
-    training = load_training(REPO / "configs" / "train" / "lcmapf-3m.yaml")
-    assert Path(training["data"]["path"]) == Path(config.out)
+    training = load_settings(REPO / "configs" / "train" / "lcmapf-3m.yaml")
+    assert Path(training.data.path) == Path(config.out)
