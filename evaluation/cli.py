@@ -36,7 +36,6 @@ from mapf.cli_util import fail
 from tokenizer.vocab import NUM_SLOTS
 
 EXIT_FAILED_EPISODES = 1
-EXIT_INTERRUPTED = 130  # the shell's code for Ctrl-C
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,15 +101,13 @@ def settings_of(args: argparse.Namespace) -> EvaluateSettings:
 
 def run(args: argparse.Namespace, model: ModelSupport | None = None) -> int:
     """Entry point of `training evaluate` (after `add_arguments`): 0, 1 when an episode failed,
-    2 for bad input (nothing run), 130 on Ctrl-C (the finished episodes kept)."""
+    2 for bad input (nothing run); an interrupt raises `mapf.interrupts.Interrupted` (the finished
+    episodes kept), which `training`'s entry point turns into its line and exit 130."""
     try:
         plan = plan_evaluation(settings_of(args), model)
         outcome = evaluate(plan)
     except (EvaluationInputError, config.ConfigError, BenchmarkError, ClusterError) as exc:
         fail("; ".join(line.strip() for line in str(exc).splitlines() if line.strip()))  # one line
-    except KeyboardInterrupt as stop:
-        print(f"interrupted: {stop}" if str(stop) else "interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     for path in outcome.removed:
         print(f"removed {path} (not an output of this run)", file=sys.stderr)
     print(format_table(outcome.summary))

@@ -2,7 +2,8 @@
 appended as it finishes; then the summary, plots and SoC ratios of all of the plan's episodes.
 
 An episode that raises does not stop the others (it is reported, and listed in
-failures.jsonl); Ctrl-C keeps every finished row and raises `EvaluationInterrupted`.
+failures.jsonl); Ctrl-C or SIGTERM keeps every finished row and raises `mapf.interrupts.Interrupted`
+saying what is kept (the command's `run_interruptible` prints it and exits 130).
 """
 
 from __future__ import annotations
@@ -19,10 +20,7 @@ from evaluation.outputs import (animation_path, EPISODES_FILE, FAILURES_FILE, op
 from evaluation.runner import EpisodeRunner, Job
 from evaluation.summary import episode_key, variant_label
 from mapf import faults
-
-
-class EvaluationInterrupted(KeyboardInterrupt):
-    """Ctrl-C during the episodes or the summary; the message says what is kept."""
+from mapf.interrupts import Interrupted
 
 
 @dataclass(frozen=True)
@@ -57,8 +55,7 @@ def evaluate(plan: Plan, *, progress: bool = True) -> Outcome:
         results = write_results(plan, played, others)  # each file whole or not at all: a re-run redoes it
     except KeyboardInterrupt:
         done = sum(key in finished for key in keys)
-        raise EvaluationInterrupted(f"{done} of {len(keys)} episodes are in {plan.out / EPISODES_FILE}; "
-                                    "run the same command again to resume") from None
+        raise Interrupted(f"{done} of {len(keys)} episodes are in {plan.out / EPISODES_FILE}") from None
     finally:
         write_failures(plan.out / FAILURES_FILE, failures)
     return Outcome(summary=results.summary, failures=failures, episodes=len(keys), written=results.written,

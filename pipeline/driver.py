@@ -30,7 +30,7 @@ import storage
 from evaluation import cluster
 from evaluation.variants import should_compile
 from mapf import faults
-from mapf.interrupts import sigterm_as_keyboard_interrupt
+from mapf.interrupts import EXIT_INTERRUPTED, sigterm_as_keyboard_interrupt
 from pipeline.config import ConfigError
 from pipeline.faults import counter_folder
 from pipeline.shard_plan import ShardSpec
@@ -42,7 +42,7 @@ from pipeline.stats_log import StatsLog
 from pipeline.validate import Prepared
 from storage.verification import plural
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # failed: shards failed or fail their checks
+EXIT_OK, EXIT_FAILED = 0, 1  # failed: shards failed or fail their checks
 CHECK_BATCH = 16  # at most this many shards checked per Ray task
 STOP_WAIT_S = 10.0  # how long an interrupt waits for the running shard tasks to stop
 RELABEL_SAMPLES_PER_EPISODE = 11  # what a relabelled episode writes (the CPU recipe's rounds: 8,536 samples / 800)
