@@ -32,7 +32,7 @@ from evaluation.summary import format_table
 from evaluation.variants import ModelSupport
 from expert.solver import MODES as EXPERT_MODES
 from mapf import config
-from mapf.cli_util import fail
+from mapf.cli_util import config_help, fail
 from tokenizer.vocab import NUM_SLOTS
 
 EXIT_FAILED_EPISODES = 1
@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     what.add_argument("--checkpoint", help="a training checkpoint (.ckpt), or `pretrained` (the policy the package "
                                            "ships); implies --policy model")
     what.add_argument("--policy", help="comma list of model (needs --checkpoint), expert, greedy, random (default model)")
-    what.add_argument("--config", help="YAML file with any of these settings (flags override it); see configs/eval/")
+    what.add_argument("--config", metavar="FILE|NAME", help=config_help("eval", "any of these settings"))
     what.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                       help="override one setting, e.g. --set expert.time_limit=0.5 (repeatable)")
     where = parser.add_argument_group("where")

@@ -15,7 +15,7 @@ import os
 import sys
 from typing import Any
 
-from mapf.cli_util import EXIT_USAGE, fail
+from mapf.cli_util import EXIT_USAGE, config_help, fail
 from mapf.interrupts import run_interruptible
 from pipeline.config import EXPERT_MODES, ConfigError, flag_name
 from pipeline.relabel_settings import SCHEMA as RELABEL_SCHEMA  # generate's settings and relabel's
@@ -66,7 +66,7 @@ def _add_generate_flags(p: argparse.ArgumentParser) -> None:
     _setting_flag(p, "workers", "Ray CPUs to use (all when not given)", metavar="K")
     _setting_flag(p, "address", "join this Ray cluster instead of starting a local one", metavar="ADDR")
     _setting_flag(p, "retries", "Ray retries of a failing shard task", metavar="N")
-    p.add_argument("--config", default=None, metavar="FILE", help="YAML with any of the settings above; flags override it")
+    p.add_argument("--config", default=None, metavar="FILE|NAME", help=config_help("generate", "any of the settings above"))
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting of the config, e.g. --set max_wait_fraction=0.2 or "
                         "--set expert.max_iterations=2000 (repeatable)")
@@ -113,8 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "expert, fit on the aggregate (or fine-tune), pick the checkpoint on generated "
                                      "held-out maps. Every stage is resumable: re-run the same command after a "
                                      "kill (see pipeline/dagger.py, docs/pipeline.md).")
-    dag.add_argument("--config", default=None, metavar="FILE",
-                     help="YAML loop config, e.g. configs/dagger/cpu-recipe.yaml (default: the small embedded one)")
+    dag.add_argument("--config", default=None, metavar="FILE|NAME",
+                     help=config_help("dagger", "the loop (default: the small embedded one)"))
     dag.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override one setting, e.g. --set rounds=3 (repeatable)")
     dag.add_argument("--out", default=None, metavar="DIR", help="the loop's folder (default: runs/dagger)")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mapf.cli_util import fail
+from mapf.cli_util import config_help, fail
 from mapf.interrupts import run_interruptible
 
 EXIT_FAILED = 1  # stopped by the machine (a full disk) after training began, not by bad input
@@ -15,7 +15,7 @@ EXIT_FAILED = 1  # stopped by the machine (a full disk) after training began, no
 def _fill_fit(fit: argparse.ArgumentParser) -> None:
     fit.description = ("Train LC-MAPF with Lightning; TensorBoard logs and checkpoints go to "
                        "RUN_DIR/<name>/version_<k>/.")
-    fit.add_argument("--config", required=True, help="YAML training config, e.g. configs/train/quick.yaml")
+    fit.add_argument("--config", required=True, metavar="FILE|NAME", help=config_help("train", "the training settings"))
     fit.add_argument("--data", help="dataset folder, or several comma-separated read as one stream "
                                     "(e.g. expert data and relabelled rounds; overrides data.path)")
     fit.add_argument("--run-dir", help="folder of the runs (overrides run_dir; default runs)")

@@ -27,7 +27,7 @@ import numpy as np
 
 from evaluation.episode import HISTORIES
 from mapf import config
-from mapf.cli_util import fail
+from mapf.cli_util import config_help, fail
 from tokenizer.vocab import NEIGHBOUR_RULES
 
 SUITE = "large-scale"
@@ -65,8 +65,7 @@ FLAGS = {key: f"--{key.replace('_', '-')}" for key in SCHEMA}
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of `training scale`; each is a raw string checked by SCHEMA (the same one line
     as a bad value in a file)."""
-    parser.add_argument("--config", help="YAML file with any of these settings (flags override it), e.g. "
-                                         "configs/scale/paper.yaml")
+    parser.add_argument("--config", metavar="FILE|NAME", help=config_help("scale", "any of these settings"))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override one setting, e.g. --set progress_every=32 (repeatable)")
     parser.add_argument("--checkpoint", help="a training checkpoint, or `pretrained` (default: the shipped policy)")
