@@ -17,7 +17,8 @@ from typing import Any, Mapping, Sequence
 from evaluation.episode import HISTORIES
 from evaluation.shield import SHIELDS
 from evaluation.suites import SUITE_NAMES
-from evaluation.variants import compile_setting, ExpertSettings, POLICY_KINDS, SHIELDED_KINDS
+from evaluation.variants import compile_setting, EVALUATION_EXPERT, POLICY_KINDS, SHIELDED_KINDS
+from expert.settings import ExpertSettings
 from mapf import config
 from mapf.config import checked
 from tokenizer.vocab import NEIGHBOUR_RULES, NUM_SLOTS  # slots: the largest useful neighbour limit
@@ -67,7 +68,7 @@ class EvaluateSettings:
     address: str | None = checked(None, config.text(optional=True))
     device: str = checked("cpu", config.text())
     out: str = checked("outputs/eval", config.text())
-    expert: ExpertSettings = config.section(ExpertSettings)
+    expert: ExpertSettings = config.section(ExpertSettings, time_limit=EVALUATION_EXPERT.time_limit)
     reference: str = checked("expert", config.choice(("expert", "none"), what="reference"))
     animate: str | None = checked(None, config.text(optional=True))
     plots: bool = checked(True, config.boolean())
@@ -111,6 +112,8 @@ def _check_together(settings: EvaluateSettings, values: config.Values) -> None:
     if not kinds:
         raise EvaluationInputError("nothing to evaluate: give --checkpoint or --policy expert|greedy|random")
     playing = ",".join(kinds)
+    if settings.expert.max_iterations is None and settings.expert.time_limit is None:
+        raise values.error("expert.time_limit", "the expert needs a budget: seconds, or expert.max_iterations")
     if settings.shield is not None and not set(kinds) & set(SHIELDED_KINDS):
         raise values.error("shield", f"applies to the {' and '.join(SHIELDED_KINDS)} policies only "
                                      f"(--policy is {playing})")

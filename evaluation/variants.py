@@ -6,9 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from expert.solver import MODES as EXPERT_MODES
+from expert.settings import ExpertSettings
 from mapf import config
-from mapf.config import checked
 from evaluation.baseline_policies import ExpertPolicy, GreedyPolicy, RandomPolicy
 from evaluation.episode import EvalPolicy
 
@@ -20,14 +19,8 @@ SHIELDED_KINDS = ("model", "greedy")  # the policies whose choices CS-PIBT can r
 COMPILE_FROM_EPISODES = 16
 
 
-@dataclass(frozen=True)
-class ExpertSettings:
-    """The expert's budget (`expert:` in a config): LaCAM* by the clock, or a deterministic
-    number of iterations (the same plans on any machine)."""
-
-    mode: str = checked("lacam*", config.choice(EXPERT_MODES, what="expert mode"))
-    max_iterations: int | None = checked(None, config.integer(minimum=1, optional=True))
-    time_limit: float = checked(1.0, config.number(0.0, low_open=True))  # seconds per instance
+# `training evaluate`'s expert: one second per instance by the clock, unless iterations are given
+EVALUATION_EXPERT = ExpertSettings(time_limit=1.0)
 
 
 @dataclass(frozen=True)
@@ -46,7 +39,7 @@ class PolicySpec:
     compile: bool = False  # torch.compile the network (same actions up to float rounding, faster)
     neighbours: str | None = None  # the tokenizer's neighbour rule; None: the checkpoint's (as it was trained)
     history: str = "executed"  # the moves made, or "intended": the actions chosen (episode.HISTORIES)
-    expert: ExpertSettings = ExpertSettings()  # kind "expert": its budget
+    expert: ExpertSettings = EVALUATION_EXPERT  # kind "expert": its budget
     # For kind "model": the trainer's function that builds the policy from this spec (a
     # module-level function, so it pickles by reference to Ray workers); evaluation itself
     # never imports the trainer.

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -431,22 +432,26 @@ def resolve(schema: Mapping[str, Setting], **sources: Any) -> Values:
     return check(schema, collect(schema, **sources))
 
 
-def dataclass_schema(cls: type, prefix: str = "") -> dict[str, Setting]:
+def dataclass_schema(cls: type, prefix: str = "", defaults: Any = None) -> dict[str, Setting]:
     """The settings of a dataclass whose fields carry their check in `metadata["check"]`; a field
-    whose default is itself such a dataclass (made with `section`) is a section of dotted keys."""
+    whose default is itself such a dataclass (made with `section`) is a section of dotted keys,
+    its defaults that instance's values (`defaults`: an instance whose values are the defaults)."""
     schema = {}
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        if defaults is not None:
+            default = getattr(defaults, f.name)
         if f.metadata.get("section"):
-            schema.update(dataclass_schema(type(default), f"{prefix}{f.name}."))
+            schema.update(dataclass_schema(type(default), f"{prefix}{f.name}.", default))
         else:
             schema[prefix + f.name] = Setting(default, f.metadata.get("check", any_value))
     return schema
 
 
-def section(cls: type) -> Any:
-    """A dataclass field holding a nested settings dataclass: the keys `<field>.<its fields>`."""
-    return dataclasses.field(default_factory=cls, metadata={"section": True})
+def section(cls: type, **defaults: Any) -> Any:
+    """A dataclass field holding a nested settings dataclass: the keys `<field>.<its fields>`,
+    with `defaults` in place of the class's own (one section type, each command's defaults)."""
+    return dataclasses.field(default_factory=functools.partial(cls, **defaults), metadata={"section": True})
 
 
 def build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from expert.settings import ExpertSettings
 from expert.solver import MODES as EXPERT_MODES
 from mapf.generators import MAP_GENERATORS
 from storage.schema import KNOWN_SCHEMA_VERSIONS
@@ -57,17 +58,6 @@ NAMES = list_of(choice(MAP_GENERATORS, what="map type"), unique=True)
 
 
 @dataclass(frozen=True)
-class ExpertSettings:
-    """The expert and its budget per instance (`expert:`), exactly one of: planner iterations
-    (deterministic: the same seed gives identical shards on any machine, under any load; 10000
-    reaches lacam3-at-1-s quality, see docs/benchmarks/pipeline.md) or wall-clock seconds."""
-
-    mode: str = checked("lacam*", choice(EXPERT_MODES, what="expert"))
-    max_iterations: int | None = checked(10000, integer(minimum=1, optional=True))
-    time_limit: float | None = checked(None, number(0.0, low_open=True, optional=True))
-
-
-@dataclass(frozen=True)
 class GenerateConfig:
     # --- content: decides the dataset (stored in the manifest) ---
     maps: tuple[str, ...] = checked(("mazes", "random", "house"), NAMES)
@@ -76,7 +66,10 @@ class GenerateConfig:
     # sample = one timestep of one instance) ...
     instances: int | None = checked(None, integer(minimum=1, optional=True))  # ... or in kept instances
     agents: tuple[int, ...] = checked((16, 24, 32, 48, 64), list_of(POSITIVE))  # agent counts an instance draws
-    expert: ExpertSettings = section(ExpertSettings)
+    # exactly one budget: planner iterations (deterministic: the same seed gives identical shards on
+    # any machine, under any load; 10000 reaches lacam3-at-1-s quality, docs/benchmarks/pipeline.md)
+    # or wall-clock seconds
+    expert: ExpertSettings = section(ExpertSettings, max_iterations=10000)
     max_episode_steps: int = checked(128, POSITIVE)  # the episode length; a longer plan: see too_long
     too_long: str = checked("drop", choice(TOO_LONG, what="too_long"))  # a longer plan is dropped, or cut
     # (its first max_episode_steps steps kept: LC-MAPF's authors, whose episodes end at 256 steps)

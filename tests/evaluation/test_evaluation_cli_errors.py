@@ -59,6 +59,7 @@ def test_checkpoint_that_is_not_one(capsys, benchmark_dir: Path, tmp_path: Path)
         (["--policy", "random", "--workers", "0"], "--workers: must be at least 1, got 0"),
         (["--policy", "random", "--threads", "0"], "--threads: must be at least 1, got 0"),
         (["--policy", "expert", "--expert-iterations", "0"], "--expert-iterations: must be at least 1, got 0"),
+        (["--policy", "expert", "--set", "expert.time_limit=null"], "--set expert.time_limit: the expert needs a budget"),
         (["--policy", "random", "--animate", "puzzles/x"], "--animate: expected SUITE/SCENARIO/AGENTS"),
     ],
 )

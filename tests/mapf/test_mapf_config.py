@@ -56,3 +56,14 @@ def test_a_renamed_key_names_its_new_key_in_a_file_and_in_set(tmp_path):
         collect(dataclass_schema(Outer), path=config, renamed=renamed)
     with pytest.raises(ConfigError, match=r"--set every=3: 'every' is now 'relabel.every'"):
         collect(dataclass_schema(Outer), overrides=["every=3"], renamed=renamed)
+
+
+@dataclass(frozen=True)
+class Other:
+    relabel: Inner = section(Inner, every=9)  # the same section type, this command's default
+
+
+def test_a_section_can_give_its_type_other_defaults():
+    assert dataclass_schema(Other)["relabel.every"].default == 9
+    assert dataclass_schema(Outer)["relabel.every"].default == 4
+    assert build(Other, resolve(dataclass_schema(Other))) == Other() == Other(relabel=Inner(every=9))
