@@ -13,7 +13,10 @@ of round 0 and of every round read):
   at 25 % of every batch beside the expert data);
 - `options`: configs/dagger/cpu-recipe.yaml as it is (`base`), with the authors' three action
   heads (`future_actions`: loss.future_actions [4, 2, 1]) and with their head norm over the
-  sequence (`head_norm_sequence`). The loops after the first reuse its expert data.
+  sequence (`head_norm_sequence`).
+
+A loop whose expert data would be the first loop's (the same generate settings: both studies'
+loops) reads the first one's instead of making it again.
 
 Each loop runs in OUT/<variant> and resumes like the command does: re-run the same command
 after a kill, finished loops and stages are read back. The loops pick their checkpoints on the
@@ -30,6 +33,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).parent))
 import benchlib  # noqa: E402
@@ -54,6 +58,12 @@ def variant_overrides(config: Path, fit_settings: dict, common: list[str], flags
         return list(common)
     base = dagger.load_plan(str(config), common, flags).settings.train.settings
     return [*common, f"train.settings={json.dumps({**base, **fit_settings})}"]
+
+
+def _same_dataset(config: Any, other: Any) -> bool:
+    """Whether two loops generate the same expert data (their generate configs' content: where
+    and how fast it is made aside), so that the later loop can read the first one's."""
+    return config is not None and other is not None and config.content() == other.content()
 
 
 def main() -> None:
@@ -85,10 +95,12 @@ def main() -> None:
         parser.error(str(error))
 
     loops, first = {}, names[0]
+    first_expert = dagger.load_plan(str(runs[first][0]), runs[first][1], runs[first][2]).expert_config
     for name, (config, overrides, loop_flags) in runs.items():
-        if name != first and config == runs[first][0] and not any(o.startswith("expert.") for o in args.overrides):
-            overrides.append(f"expert.data={out / first / 'expert'}")  # the same expert data: made once
         plan = dagger.load_plan(str(config), overrides, loop_flags)
+        if name != first and _same_dataset(plan.expert_config, first_expert):  # made once, by the first loop
+            overrides.append(f"expert.data={out / first / 'expert'}")
+            plan = dagger.load_plan(str(config), overrides, loop_flags)
         print(f"== {name}: {plan.out}", flush=True)
         try:
             dagger.Loop(plan).run()

@@ -27,3 +27,14 @@ def test_unknown_variants_are_refused_with_exit_2():
     done = subprocess.run([sys.executable, "bench/loop_study.py", "--study", "options", "--variants", "base,nope"],
                           cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "nope; the options study has base, future_actions" in done.stderr
+
+
+def test_the_ddg_loop_reads_the_periodic_loops_expert_data_and_another_does_not(tmp_path):
+    plans = {name: dagger.load_plan(str(config), ["rounds=1"], {"out": str(tmp_path / name)})
+             for name, (config, _) in loop_study.STUDIES["ddg"].items()}
+    assert loop_study._same_dataset(plans["ddg"].expert_config, plans["periodic"].expert_config)
+    reseeded = tmp_path / "reseeded.yaml"  # the recipe with another expert data seed
+    reseeded.write_text(loop_study.RECIPE.read_text().replace("    seed: 7\n", "    seed: 8\n"))
+    other = dagger.load_plan(str(reseeded), ["rounds=1"], {"out": str(tmp_path / "o")})
+    assert other.expert_config.seed == 8
+    assert not loop_study._same_dataset(other.expert_config, plans["periodic"].expert_config)
