@@ -310,6 +310,17 @@ class Assignment:
     origin: str  # "cpu-recipe.yaml:14: expert.settings.seed"
 
 
+def mapping_owner(key: str, schema: Mapping[str, Setting]) -> str | None:
+    """The setting whose mapping value `key` names one item of (`expert.settings` for
+    `expert.settings.seed`: a DAgger stage's settings), or None."""
+    parts = key.split(".")
+    for end in range(len(parts) - 1, 0, -1):
+        owner = ".".join(parts[:end])
+        if owner in schema:
+            return owner if isinstance(schema[owner].default, dict) else None
+    return None
+
+
 def parse_override(assignment: str | Assignment, schema: Mapping[str, Setting],
                    renamed: Mapping[str, str] = {}) -> Assignment:
     """`dotted.key=value` (the value read as YAML) from `--set`, or an `Assignment`, its key checked."""
@@ -321,7 +332,7 @@ def parse_override(assignment: str | Assignment, schema: Mapping[str, Setting],
     key = key.strip().replace("-", "_")
     if not equals or not key:
         raise ConfigError(f"--set {assignment}: expected KEY=VALUE")
-    if key not in schema:
+    if key not in schema and mapping_owner(key, schema) is None:
         raise ConfigError(f"--set {assignment}: {_unknown(key, schema, renamed)}")
     try:
         return Assignment(key, yaml.safe_load(raw), f"--set {key}")
@@ -410,7 +421,13 @@ def collect(schema: Mapping[str, Setting], *, path: str | Path | None = None,
         values[key], origins[key], given[key] = value, origin, how
     for override in overrides:
         assignment = parse_override(override, schema, renamed)
-        give(assignment.key, assignment.value, assignment.origin, "set")
+        owner = None if assignment.key in schema else mapping_owner(assignment.key, schema)
+        if owner is None:
+            give(assignment.key, assignment.value, assignment.origin, "set")
+        else:  # one item of a mapping value, the rest kept (later items win over the file's)
+            item = assignment.key[len(owner) + 1:]
+            values[owner] = {**(values[owner] or {}), item: assignment.value}
+            origins[assignment.key], given[owner] = assignment.origin, "set"
     for key, (flag, value) in (flags or {}).items():
         if value is not None:
             give(key, value, flag, "flag")

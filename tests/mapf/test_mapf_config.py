@@ -67,3 +67,16 @@ def test_a_section_can_give_its_type_other_defaults():
     assert dataclass_schema(Other)["relabel.every"].default == 9
     assert dataclass_schema(Outer)["relabel.every"].default == 4
     assert build(Other, resolve(dataclass_schema(Other))) == Other() == Other(relabel=Inner(every=9))
+
+
+def test_set_changes_one_item_of_a_mapping_setting_and_keeps_the_rest(tmp_path):
+    from mapf.config import Setting, mapping
+
+    schema = {"stage.settings": Setting({}, mapping()), "seed": Setting(0, integer())}
+    config = tmp_path / "loop.yaml"
+    config.write_text("stage:\n  settings: {maps: [random], seed: 7}\n")
+    values = resolve(schema, path=config, overrides=["stage.settings.seed=8", "stage.settings.agents=[16]"])
+    assert values["stage.settings"] == {"maps": ["random"], "seed": 8, "agents": [16]}
+    assert values.origin("stage.settings.seed") == "--set stage.settings.seed"
+    with pytest.raises(ConfigError, match="unknown setting 'seed.x'"):
+        resolve(schema, overrides=["seed.x=1"])  # not a mapping setting: no items

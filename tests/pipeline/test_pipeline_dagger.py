@@ -225,3 +225,15 @@ def test_a_loop_started_when_stage_settings_were_lists_resumes(tmp_path, monkeyp
     assert dagger.load_plan(config, [], flags).identity == plan.identity
     with pytest.raises(ConfigError, match="holds a DAgger loop of another config"):
         dagger.load_plan(config, ["relabel.every=2"], flags)
+
+
+def test_set_changes_one_item_of_a_stage_s_settings(tmp_path: Path) -> None:
+    flags = {"out": str(tmp_path / "loop")}
+    recipe = dagger.load_plan("cpu-recipe", [], flags)
+    plan = dagger.load_plan("cpu-recipe", ["expert.settings.seed=8", "train.settings.optim.lr=2.0e-3"], flags)
+    assert (recipe.expert_config.seed, plan.expert_config.seed) == (7, 8)
+    assert plan.expert_config.instances == recipe.expert_config.instances == 3000  # the other items kept
+    assert plan.settings.train.settings == {**recipe.settings.train.settings, "optim.lr": 2.0e-3}
+    assert plan.identity != recipe.identity
+    with pytest.raises(ConfigError, match=r"--set expert.settings.agents: must be at least 1, got 0"):
+        dagger.load_plan("cpu-recipe", ["expert.settings.agents=0"], flags)
