@@ -16,7 +16,10 @@ of round 0 and of every round read):
   sequence (`head_norm_sequence`).
 
 A loop whose expert data would be the first loop's (the same generate settings: both studies'
-loops) reads the first one's instead of making it again.
+loops) reads the first one's instead of making it again. A loop whose round 0 would be the
+first loop's too (also the same seed, round-0 fit and selection: the ddg study's DDG loop)
+starts from the first loop's round-0 pick (`init.checkpoint`) instead of fitting round 0 again,
+so the two loops differ only from round 1 on, in what the study compares.
 
 Each loop runs in OUT/<variant> and resumes like the command does: re-run the same command
 after a kill, finished loops and stages are read back. The loops pick their checkpoints on the
@@ -66,6 +69,14 @@ def _same_dataset(config: Any, other: Any) -> bool:
     return config is not None and other is not None and config.content() == other.content()
 
 
+def _same_round_zero(plan: Any, first: Any) -> bool:
+    """Whether a loop's round 0 (its expert data, seed, fit and selection) is the first loop's,
+    so that its round-0 pick would be too."""
+    mine, theirs = plan.settings, first.settings
+    return (_same_dataset(plan.expert_config, first.expert_config) and plan.init_checkpoint is None
+            and first.init_checkpoint is None and (mine.seed, mine.train, mine.select) == (theirs.seed, theirs.train, theirs.select))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--study", choices=sorted(STUDIES), required=True)
@@ -95,12 +106,14 @@ def main() -> None:
         parser.error(str(error))
 
     loops, first = {}, names[0]
-    first_expert = dagger.load_plan(str(runs[first][0]), runs[first][1], runs[first][2]).expert_config
+    first_plan = dagger.load_plan(str(runs[first][0]), runs[first][1], runs[first][2])
     for name, (config, overrides, loop_flags) in runs.items():
         plan = dagger.load_plan(str(config), overrides, loop_flags)
-        if name != first and _same_dataset(plan.expert_config, first_expert):  # made once, by the first loop
+        if name != first and _same_round_zero(plan, first_plan):  # the first loop has run: its pick is known
+            overrides.append(f"init.checkpoint={dagger.read_state(first_plan.out)['stages']['round_0/select']['checkpoint']}")
+        if name != first and _same_dataset(plan.expert_config, first_plan.expert_config):  # made once, by the first loop
             overrides.append(f"expert.data={out / first / 'expert'}")
-            plan = dagger.load_plan(str(config), overrides, loop_flags)
+        plan = dagger.load_plan(str(config), overrides, loop_flags)
         print(f"== {name}: {plan.out}", flush=True)
         try:
             dagger.Loop(plan).run()

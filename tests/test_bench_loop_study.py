@@ -29,7 +29,7 @@ def test_unknown_variants_are_refused_with_exit_2():
     assert done.returncode == 2 and "nope; the options study has base, future_actions" in done.stderr
 
 
-def test_the_ddg_loop_reads_the_periodic_loops_expert_data_and_another_does_not(tmp_path):
+def test_the_ddg_loop_reads_the_periodic_loops_expert_data_and_round_0_and_others_do_not(tmp_path):
     plans = {name: dagger.load_plan(str(config), ["rounds=1"], {"out": str(tmp_path / name)})
              for name, (config, _) in loop_study.STUDIES["ddg"].items()}
     assert loop_study._same_dataset(plans["ddg"].expert_config, plans["periodic"].expert_config)
@@ -38,3 +38,10 @@ def test_the_ddg_loop_reads_the_periodic_loops_expert_data_and_another_does_not(
     other = dagger.load_plan(str(reseeded), ["rounds=1"], {"out": str(tmp_path / "o")})
     assert other.expert_config.seed == 8
     assert not loop_study._same_dataset(other.expert_config, plans["periodic"].expert_config)
+    assert loop_study._same_round_zero(plans["ddg"], plans["periodic"])
+    assert not loop_study._same_round_zero(other, plans["periodic"])
+    flags = {"out": str(tmp_path / "f")}  # the options study's variants fit round 0 otherwise
+    config, settings = loop_study.STUDIES["options"]["future_actions"]
+    variant = dagger.load_plan(str(config), loop_study.variant_overrides(config, settings, ["rounds=1"], flags), flags)
+    assert loop_study._same_dataset(variant.expert_config, plans["periodic"].expert_config)
+    assert not loop_study._same_round_zero(variant, plans["periodic"])

@@ -68,16 +68,18 @@ class _OnOptimizerStep(L.Callback):
 
 
 class LastCheckpoint(_OnOptimizerStep):
-    """Writes `last_path` when training ends, and on SIGTERM or a first Ctrl-C: then the
-    current optimizer step is finished, the checkpoint saved and training stopped.
+    """Writes `last_path` every `every_n_steps` optimizer steps (0: never on its own), when
+    training ends, and on SIGTERM or a first Ctrl-C: then the current optimizer step is
+    finished, the checkpoint saved and training stopped.
 
     Lightning's own SIGTERM handling stops after any micro-batch, in the middle of gradient
     accumulation; here the checkpoint is always taken on an optimizer-step boundary, so a
     resumed run repeats nothing and skips nothing. A second Ctrl-C interrupts at once.
     """
 
-    def __init__(self, last_path: Path) -> None:
+    def __init__(self, last_path: Path, every_n_steps: int = 0) -> None:
         self.last_path = last_path
+        self.every_n_steps = every_n_steps
         self.requested: str | None = None
         self._previous: dict[int, Any] = {}
         self._saved_step = -1
@@ -121,6 +123,8 @@ class LastCheckpoint(_OnOptimizerStep):
                 tqdm.write(f"{self.requested or 'stop'} received: saved {self.last_path} at step {trainer.global_step}",
                            file=sys.stderr)
             trainer.should_stop = True
+        elif self.every_n_steps and trainer.global_step % self.every_n_steps == 0:
+            self._save(trainer)
 
 
 class ClosedLoopSuccess(_OnOptimizerStep):

@@ -172,7 +172,10 @@ class ValidationConfig:
 
 @dataclass(frozen=True)
 class CheckpointConfig:
-    every_n_steps: int = checked(5000, integer(minimum=0))  # periodic (last.ckpt follows them)
+    every_n_steps: int = checked(5000, integer(minimum=0))  # periodic, kept (last.ckpt follows them)
+    # last.ckpt alone, overwritten: what `--resume auto` continues after a kill -9 or a lost
+    # machine (a SIGTERM or Ctrl-C saves at once anyway); 0 = only with the periodic ones.
+    last_every_n_steps: int = checked(500, integer(minimum=0))
 
 
 @dataclass(frozen=True)

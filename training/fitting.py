@@ -165,7 +165,7 @@ def build_trainer(plan: FitPlan) -> L.Trainer:
         ModelCheckpoint(dirpath=target.checkpoint_dir, filename="step-{step:08d}", auto_insert_metric_name=False,
                         every_n_train_steps=config.checkpoint.every_n_steps, save_top_k=-1, save_last=True,
                         enable_version_counter=False),  # LastCheckpoint writes last.ckpt too: overwrite, no last-v1
-        LastCheckpoint(target.last_checkpoint),
+        LastCheckpoint(target.last_checkpoint, config.checkpoint.last_every_n_steps),
         Throughput(),
         ConsoleProgress(target.last_checkpoint, plan.train_rows, plan.continue_hint),
     ]

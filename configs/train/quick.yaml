@@ -38,5 +38,6 @@ validation:
   batches: 8
 checkpoint:
   every_n_steps: 100
+  last_every_n_steps: 100  # pipeline dagger's fits keep fewer periodic ones: a kill -9 loses <= 100 steps
 closed_loop:
   every_n_steps: 0

@@ -136,28 +136,54 @@ def test_resuming_continues_exactly_where_the_run_stopped(dataset, tmp_path):
     assert_same_training_state(final_state(tmp_path / "stopped"), final_state(tmp_path / "straight"))
 
 
+def fit_until(config: Path, dataset: Path, run_dir: Path, checkpoint: str, signum: int) -> subprocess.Popen:
+    """`training fit` in a subprocess, sent `signum` once `checkpoint` (a file name of
+    version_0's checkpoints) exists; returns the finished process with its output read."""
+    command = [sys.executable, "-m", "training.cli", "fit", "--config", str(config), "--data", str(dataset),
+               "--run-dir", str(run_dir)]
+    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    awaited = run_dir / "tiny" / "version_0" / "checkpoints" / checkpoint
+    deadline = time.monotonic() + 120
+    while not awaited.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signum)
+    process.output, _ = process.communicate(timeout=120)
+    return process
+
+
+def assert_resumes_exactly(config: Path, dataset: Path, tmp_path: Path, stopped_at: int) -> None:
+    """`--resume auto` continues the stopped run (version_0) to 3 steps past `stopped_at`, as a
+    run straight to there would."""
+    target = str(stopped_at + 3)
+    assert fit(config, dataset, tmp_path / "killed", "--resume", "auto", "--max-steps", target) == 0
+    assert not (tmp_path / "killed" / "tiny" / "version_1").exists()
+    assert fit(config, dataset, tmp_path / "straight", "--max-steps", target) == 0
+    assert_same_training_state(final_state(tmp_path / "killed"), final_state(tmp_path / "straight"))
+
+
 @pytest.mark.heavy
 def test_sigterm_saves_on_a_step_boundary_and_the_run_resumes_exactly(dataset, tmp_path):
     config = write_config(tmp_path / "tiny.yaml", trainer={"max_steps": 1000}, checkpoint={"every_n_steps": 1})
-    command = [sys.executable, "-m", "training.cli", "fit", "--config", str(config), "--data", str(dataset),
-               "--run-dir", str(tmp_path / "killed")]
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    first = tmp_path / "killed" / "tiny" / "version_0" / "checkpoints" / "step-00000001.ckpt"
-    deadline = time.monotonic() + 120
-    while not first.exists() and process.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    process.send_signal(signal.SIGTERM)
-    output, _ = process.communicate(timeout=120)
-    assert process.returncode == 0, output
-    assert "SIGTERM received" in output
+    process = fit_until(config, dataset, tmp_path / "killed", "step-00000001.ckpt", signal.SIGTERM)
+    assert process.returncode == 0, process.output
+    assert "SIGTERM received" in process.output
     stopped_at = final_state(tmp_path / "killed")["global_step"]
     assert 1 <= stopped_at < 1000
+    assert_resumes_exactly(config, dataset, tmp_path, stopped_at)
 
-    target = str(stopped_at + 3)
-    assert fit(config, dataset, tmp_path / "killed", "--resume", "auto", "--max-steps", target) == 0
-    assert fit(config, dataset, tmp_path / "straight", "--max-steps", target) == 0
-    assert_same_training_state(final_state(tmp_path / "killed"), final_state(tmp_path / "straight"))
+
+@pytest.mark.heavy
+def test_a_kill_9_between_kept_checkpoints_resumes_from_the_last_one(dataset, tmp_path):
+    """No kept checkpoint before the kill: last.ckpt, written every 2 steps, is what resumes."""
+    config = write_config(tmp_path / "tiny.yaml", trainer={"max_steps": 1000},
+                          checkpoint={"every_n_steps": 0, "last_every_n_steps": 2})
+    process = fit_until(config, dataset, tmp_path / "killed", "last.ckpt", signal.SIGKILL)
+    assert process.returncode == -signal.SIGKILL, process.output
+    assert not list((tmp_path / "killed" / "tiny" / "version_0" / "checkpoints").glob("step-*.ckpt"))
+    stopped_at = final_state(tmp_path / "killed")["global_step"]
+    assert stopped_at >= 2 and stopped_at % 2 == 0 and stopped_at < 1000
+    assert_resumes_exactly(config, dataset, tmp_path, stopped_at)
 
 
 def test_a_checkpoint_of_another_tokenizer_version_is_refused(finished_run, dataset, tmp_path, capsys):
