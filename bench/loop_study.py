@@ -59,7 +59,7 @@ def variant_overrides(config: Path, fit_settings: dict, common: list[str], flags
     config's own `train.settings` (which every round's fit starts from, `round.settings` on top)."""
     if not fit_settings:
         return list(common)
-    base = dagger.load_plan(str(config), common, flags).settings.train.settings
+    base = dagger.load_plan(str(config), common, flags, check_state=False).settings.train.settings  # not its loop's
     return [*common, f"train.settings={json.dumps({**base, **fit_settings})}"]
 
 
@@ -75,6 +75,17 @@ def _same_round_zero(plan: Any, first: Any) -> bool:
     mine, theirs = plan.settings, first.settings
     return (_same_dataset(plan.expert_config, first.expert_config) and plan.init_checkpoint is None
             and first.init_checkpoint is None and (mine.seed, mine.train, mine.select) == (theirs.seed, theirs.train, theirs.select))
+
+
+def reused_from_first(plan: Any, first: Any) -> list[str]:
+    """The overrides by which a later loop reads what the first loop (which has run) made and
+    it would make again: the expert data, and the round-0 pick."""
+    reused = []
+    if _same_round_zero(plan, first):
+        reused.append(f"init.checkpoint={dagger.read_state(first.out)['stages']['round_0/select']['checkpoint']}")
+    if _same_dataset(plan.expert_config, first.expert_config):
+        reused.append(f"expert.data={first.expert_data}")
+    return reused
 
 
 def main() -> None:
@@ -95,25 +106,27 @@ def main() -> None:
     agent_counts = held_out.agent_counts(parser, args)
     out = args.out or Path("runs/bench") / f"{args.study}-study"
     flags = {"workers": args.workers, "threads": args.threads}
-    runs = {}
-    try:  # every loop's settings checked before any work
+    runs, first = {}, names[0]
+    try:  # every loop's settings checked before any work; a later loop's folder when it starts,
+        # with what it reuses from the first loop (its state records those settings too)
         for name in names:
             config, fit_settings = study[name]
             loop_flags = {**flags, "out": str(out / name)}
             runs[name] = (config, variant_overrides(config, fit_settings, args.overrides, loop_flags), loop_flags)
-            dagger.load_plan(str(config), runs[name][1], loop_flags)
+            dagger.load_plan(str(config), runs[name][1], loop_flags, check_state=name == first)
     except ConfigError as error:
         parser.error(str(error))
 
-    loops, first = {}, names[0]
+    loops = {}
     first_plan = dagger.load_plan(str(runs[first][0]), runs[first][1], runs[first][2])
     for name, (config, overrides, loop_flags) in runs.items():
-        plan = dagger.load_plan(str(config), overrides, loop_flags)
-        if name != first and _same_round_zero(plan, first_plan):  # the first loop has run: its pick is known
-            overrides.append(f"init.checkpoint={dagger.read_state(first_plan.out)['stages']['round_0/select']['checkpoint']}")
-        if name != first and _same_dataset(plan.expert_config, first_plan.expert_config):  # made once, by the first loop
-            overrides.append(f"expert.data={out / first / 'expert'}")
-        plan = dagger.load_plan(str(config), overrides, loop_flags)
+        if name != first:
+            overrides += reused_from_first(dagger.load_plan(str(config), overrides, loop_flags, check_state=False),
+                                           first_plan)
+        try:
+            plan = dagger.load_plan(str(config), overrides, loop_flags)
+        except ConfigError as error:
+            parser.error(str(error))
         print(f"== {name}: {plan.out}", flush=True)
         try:
             dagger.Loop(plan).run()

@@ -54,8 +54,10 @@ class Plan:
         return asdict(self.settings)
 
 
-def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> Plan:
-    """Every setting and every stage's config checked (one-line ConfigError), nothing done."""
+def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any], *, check_state: bool = True) -> Plan:
+    """Every setting and every stage's config checked (one-line ConfigError), nothing done;
+    `check_state`: also that OUT holds no loop of other settings (a caller that checks the
+    settings before it adds the last overrides of a loop skips it)."""
     from pipeline.config import load_config as load_generate
 
     values = resolve(SCHEMA, path=path, kind="dagger", overrides=overrides, renamed=RENAMED,
@@ -90,7 +92,8 @@ def load_plan(path: str | None, overrides: list[str], flags: dict[str, Any]) -> 
     for k in range(settings.rounds + 1):  # every fit's config, with placeholder data
         fit_config(plan, k, ["data/placeholder"], None)
     plan = dataclasses.replace(plan, identity=identity(flatten(settings), init_sha256))  # of checked settings
-    _check_state(plan)
+    if check_state:
+        _check_state(plan)
     return plan
 
 
