@@ -7,7 +7,9 @@ the shipped policy before it replaces it:
     python bench/held_out.py --checkpoints pretrained,runs/dagger/x/policy.ckpt --agents 24,40 \
         --instances 32 --seed 101 --workers 2
 
-Prints success per map type with 95% Wilson intervals; writes bench/results/held_out.json.
+Prints success per map type with 95% Wilson intervals, and every policy against the first on
+the episodes only one of the two solved (the exact sign test: the same episodes make the
+comparison paired); writes bench/results/held_out.json with every episode's outcome.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import argparse
 import time
 
 from evaluation.held_out import held_out_instances
-from evaluation.intervals import proportion_interval
+from evaluation.intervals import proportion_interval, sign_test
 from evaluation.runner import EpisodeRunner, Job
 from evaluation.variants import PolicySpec, should_compile
 
@@ -48,7 +50,8 @@ def score(variants: dict[str, dict], agent_counts: list[int], instances: int, se
     """`variants`: label -> PolicySpec fields (kind "model", checkpoint, sample, ...). Every
     variant plays the same episodes: `instances` per map type and agent count. Returns one row
     per (variant, agents) with success and a 95% Wilson interval per map type and overall, and
-    the wall seconds; prints progress every tenth of the episodes."""
+    each episode's outcome (`solved`: per map type, in the same episode order for every
+    variant), and the wall seconds; prints progress every tenth of the episodes."""
     from training.policy import build_model_policy  # the model variants' builder
 
     episodes = [(map_type, agents, instance) for agents in agent_counts for map_type in MAP_TYPES
@@ -61,16 +64,18 @@ def score(variants: dict[str, dict], agent_counts: list[int], instances: int, se
         for i, (map_type, agents, instance) in enumerate(episodes):
             jobs.append(Job(index=len(jobs), policy=spec, instance=instance, seed=seed + i))
             keys.append((label, map_type, agents))
-    solved: dict[tuple, list[float]] = {}
+    outcomes: dict[int, int] = {}  # job index -> solved (results arrive in any order)
     start = time.perf_counter()
     with EpisodeRunner(workers=workers) as runner:
         for result in runner.run(jobs):
             if result.row is None:
                 raise SystemExit(f"episode {result.index} failed: {result.error}")
-            solved.setdefault(keys[result.index], []).append(float(result.row["CSR"]))
-            done = sum(len(v) for v in solved.values())
-            if done % max(1, len(jobs) // 10) == 0 or done == len(jobs):
-                print(f"{done}/{len(jobs)} episodes, {time.perf_counter() - start:.0f} s", flush=True)
+            outcomes[result.index] = int(result.row["CSR"])
+            if len(outcomes) % max(1, len(jobs) // 10) == 0 or len(outcomes) == len(jobs):
+                print(f"{len(outcomes)}/{len(jobs)} episodes, {time.perf_counter() - start:.0f} s", flush=True)
+    solved: dict[tuple, list[int]] = {}
+    for index, key in enumerate(keys):  # in job order: every variant's cell lists the same episodes
+        solved.setdefault(key, []).append(outcomes[index])
     rows = []
     for label in variants:
         for agents in agent_counts:
@@ -78,10 +83,37 @@ def score(variants: dict[str, dict], agent_counts: list[int], instances: int, se
             everything = [x for values in cells.values() for x in values]
             row = {"variant": label, "agents": agents, "episodes": len(everything)}
             for name, values in [*cells.items(), ("mean", everything)]:
-                rate, low, high = proportion_interval(int(sum(values)), len(values))
+                rate, low, high = proportion_interval(sum(values), len(values))
                 row[name] = {"success": rate, "low": low, "high": high}
+            row["solved"] = cells
             rows.append(row)
     return rows, time.perf_counter() - start
+
+
+def paired(rows: list[dict], baseline: str) -> list[dict]:
+    """Every other variant against `baseline` over all their episodes (rows of `score`): the
+    episodes only it solved (wins), only the baseline solved (losses), and the sign test's p."""
+    def outcomes(label: str) -> list[int]:
+        return [x for row in rows if row["variant"] == label for m in MAP_TYPES for x in row["solved"][m]]
+
+    base = outcomes(baseline)
+    compared = []
+    for label in dict.fromkeys(row["variant"] for row in rows):
+        if label == baseline:
+            continue
+        mine = outcomes(label)
+        wins = sum(a > b for a, b in zip(mine, base))
+        losses = sum(a < b for a, b in zip(mine, base))
+        compared.append({"variant": label, "baseline": baseline, "episodes": len(mine), "solved": sum(mine),
+                         "baseline_solved": sum(base), "wins": wins, "losses": losses, "p": sign_test(wins, losses)})
+    return compared
+
+
+def print_paired(compared: list[dict]) -> None:
+    """The rows of `paired`: what each variant solved that its baseline did not, and back."""
+    for c in compared:
+        print(f"{c['variant']} vs {c['baseline']}: {c['solved']} vs {c['baseline_solved']} of {c['episodes']} solved; "
+              f"only one solved: {c['wins']} vs {c['losses']} episodes (sign test p = {c['p']:.3f})")
 
 
 def print_rows(rows: list[dict], heading: str) -> None:
@@ -114,9 +146,11 @@ def main() -> None:
     print(f"machine: {benchlib.machine_text(info)}, {info['date']}, commit {benchlib.commit()}, "
           f"load average {info['load_average_1min']:.1f}; {len(rows) * 2 * args.instances} episodes in {wall:.0f} s")
     print_rows(rows, "checkpoint")
+    compared = paired(rows, labels[0])
+    print_paired(compared)
     out = benchlib.write_results("held_out", {
         "checkpoints": [str(c) for c in checkpoints], "seed": args.seed, "instances_per_cell": args.instances,
-        "wall_seconds": wall, "rows": rows}, info=info)
+        "wall_seconds": wall, "rows": rows, "paired": compared}, info=info)
     print(f"wrote {out}")
 
 

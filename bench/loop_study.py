@@ -147,10 +147,13 @@ def main() -> None:
                  for result in loops.values()]
         print(f"{k:>5} " + " ".join(cells))
     held_out.print_rows(rows, "loop")
+    compared = held_out.paired(rows, first)
+    held_out.print_paired(compared)
     written = benchlib.write_results(f"{args.study}_study", {
         "study": args.study, "loops_run": {name: {"config": str(config.relative_to(REPO)), "overrides": overrides}
                                            for name, (config, overrides, _) in runs.items()},
-        "seed": args.seed, "instances_per_cell": args.instances, "loops": loops, "rows": rows}, info=info)
+        "seed": args.seed, "instances_per_cell": args.instances, "loops": loops, "rows": rows,
+        "paired": compared}, info=info)
     print(f"wrote {written}")
 
 

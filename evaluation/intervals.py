@@ -3,6 +3,10 @@
 Success rates (0/1 outcomes) get the Wilson score interval, which stays inside [0, 1] and is
 not degenerate when every episode succeeded or failed.
 
+Two policies on the same episodes are compared by the exact two-sided sign test on the episodes
+only one of them solved (McNemar's exact test): the episodes both or neither solved say nothing
+about which is better, and pairing removes the episodes' own difficulty from the comparison.
+
 Every other metric (ISR in [0, 1]; SoC, makespan, collisions and SoC ratios >= 0) gets the
 percentile bootstrap interval of the mean: the 2.5% and 97.5% quantiles of the means of
 2,000 resamples (with replacement) of the values. A resample's mean lies between the smallest
@@ -71,3 +75,13 @@ def proportion_interval(successes: int, n: int) -> tuple[float, float, float]:
     low = 0.0 if successes == 0 else max(0.0, centre - half)
     high = 1.0 if successes == n else min(1.0, centre + half)
     return rate, low, high
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """The exact two-sided p-value of `wins` against `losses` (the episodes only one of two
+    policies solved) under "either is as likely": twice the smaller binomial tail, at most 1."""
+    if wins < 0 or losses < 0:
+        raise ValueError(f"counts must be non-negative, got {wins} and {losses}")
+    n = wins + losses
+    tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2**n
+    return min(1.0, 2 * tail)

@@ -1,4 +1,5 @@
-"""Confidence intervals: Wilson for success rates, the seeded bootstrap for bounded metrics."""
+"""Confidence intervals: Wilson for success rates, the seeded bootstrap for bounded metrics; the
+exact sign test of two policies on the same episodes."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from evaluation.intervals import mean_interval, proportion_interval
+from evaluation.intervals import mean_interval, proportion_interval, sign_test
 
 
 def test_bootstrap_interval_of_known_values_is_deterministic() -> None:
@@ -67,3 +68,21 @@ def test_intervals_cover_the_true_value_about_95_percent_of_the_time() -> None:
     rates = [proportion_interval(int(rng.binomial(40, 0.7)), 40) for _ in range(4000)]
     covered = np.mean([low <= 0.7 <= high for _, low, high in rates])
     assert covered == pytest.approx(0.95, abs=0.025)
+
+
+def test_sign_test_of_known_counts() -> None:
+    assert sign_test(8, 0) == 2 / 2**8  # all 8 discordant episodes one way
+    assert sign_test(10, 2) == pytest.approx(2 * (1 + 12 + 66) / 2**12)
+    assert sign_test(2, 10) == sign_test(10, 2)
+    assert sign_test(5, 5) == 1.0 and sign_test(0, 0) == 1.0  # no evidence either way
+    assert sign_test(15, 5) == pytest.approx(0.04139, abs=1e-5)  # R: binom.test(15, 20)$p.value
+    with pytest.raises(ValueError):
+        sign_test(-1, 3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 60), st.integers(0, 60))
+def test_sign_test_is_a_probability_that_falls_as_the_split_grows_lopsided(wins: int, losses: int) -> None:
+    p = sign_test(wins, losses)
+    assert 0.0 < p <= 1.0
+    assert sign_test(wins + 1, losses) <= p or wins < losses  # one more win for the leader: stronger
