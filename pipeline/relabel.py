@@ -29,12 +29,13 @@ Instances, seeds, the wait cap, shards, the manifest and resuming are those of
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -138,6 +139,17 @@ def _policy(checkpoint: str, sample: bool, compile: bool) -> Any:
     return ModelPolicy(load_checkpoint(checkpoint, compile=compile), sample=sample)
 
 
+@contextlib.contextmanager
+def policy_clock(stats: ShardStats) -> Iterator[None]:
+    """Adds the time spent inside to `stats.policy_seconds`, less the expert's solving in it
+    (which `solve` adds to `stats.expert_seconds`): the relabel's own time split."""
+    start, expert_before = time.perf_counter(), stats.expert_seconds
+    try:
+        yield
+    finally:
+        stats.policy_seconds += time.perf_counter() - start - (stats.expert_seconds - expert_before)
+
+
 class _Play:
     """One episode in mapf.Simulator: positions, move history and every executed move."""
 
@@ -188,29 +200,28 @@ def periodic_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
     if drawn is None:
         return None
-    t0, expert_before = time.perf_counter(), stats.expert_seconds
     settings = relabelling.settings
-    play = _Play(drawn, seeds.expert_seed, relabelling)
     labelled: list[int] = []  # every relabelled step
     points: list[int] = []  # the relabel point (index into rows) of each
     rows: list[dict[str, Any]] = []  # instance-table row of each relabel point
-    while not play.sim.done:
-        for _ in range(settings.every):
+    with policy_clock(stats):
+        play = _Play(drawn, seeds.expert_seed, relabelling)
+        while not play.sim.done:
+            for _ in range(settings.every):
+                if play.sim.done:
+                    break
+                play.policy_step()
+                if relabelling.is_stuck(play.positions, play.history, drawn.instance.goals):
+                    break
             if play.sim.done:
                 break
-            play.policy_step()
-            if relabelling.is_stuck(play.positions, play.history, drawn.instance.goals):
-                break
-        if play.sim.done:
-            break
-        solution = solve(drawn, play.positions, config, seeds.expert_seed + 1 + len(rows), stats)
-        if not solution.solved:
-            continue  # no plan from here within the budget: the policy plays on
-        rows.append(drawn.row(solution))
-        steps = play.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.horizon, seeds.seed)
-        labelled += steps
-        points += [len(rows) - 1] * len(steps)
-    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
+            solution = solve(drawn, play.positions, config, seeds.expert_seed + 1 + len(rows), stats)
+            if not solution.solved:
+                continue  # no plan from here within the budget: the policy plays on
+            rows.append(drawn.row(solution))
+            steps = play.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.horizon, seeds.seed)
+            labelled += steps
+            points += [len(rows) - 1] * len(steps)
     if not labelled:
         return None
     return Episode(drawn, play.moves(), np.asarray(labelled, np.int64), rows, np.asarray(points, np.int64))
@@ -225,17 +236,16 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     drawn = draw_instance(map_type, seeds, config, benchmark_hashes, stats)
     if drawn is None:
         return None
-    t0, expert_before = time.perf_counter(), stats.expert_seconds
     settings = relabelling.settings
-    play = _Play(drawn, seeds.expert_seed, relabelling)
-    trajectory = [play.positions]
-    while not play.sim.done:
-        play.policy_step()
-        trajectory.append(play.positions)
+    with policy_clock(stats):
+        play = _Play(drawn, seeds.expert_seed, relabelling)
+        trajectory = [play.positions]
+        while not play.sim.done:
+            play.policy_step()
+            trajectory.append(play.positions)
     if not play.played:
         return None  # every agent started on its goal
     policy_moves = play.moves()
-    stats.policy_seconds += time.perf_counter() - t0 - (stats.expert_seconds - expert_before)
 
     # The fast expert's makespan from every window's start, counted from the episode's start
     # (a plan that ends past the episode, or none, counts as the episode's length, as the
@@ -255,19 +265,19 @@ def ddg_episode(map_type: str, seeds: InstanceSeeds, config: GenerateConfig, ben
     solution = solve(drawn, trajectory[start], config, seeds.expert_seed, stats)
     if not solution.solved:
         return None
-    t1, expert_before = time.perf_counter(), stats.expert_seconds
-    replay = _Play(drawn, seeds.expert_seed, relabelling)  # the policy's steps up to the window, replayed
-    for moves in policy_moves[:start]:
-        replay.step(moves.astype(np.int64))
-    steps = np.asarray(replay.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.expert_steps,
-                                           seeds.seed), dtype=np.int64)
-    moves = replay.moves()
-    instance = drawn.instance
-    # repeats are judged on the tokens the dataset stores: those of its neighbour rule
-    obs, adj = tokenize(Plan(instance.grid.obstacles, instance.starts, instance.goals, moves), steps, config.neighbours)
-    distinct = distinct_samples(obs, adj)
+    with policy_clock(stats):
+        replay = _Play(drawn, seeds.expert_seed, relabelling)  # the policy's steps up to the window, replayed
+        for moves in policy_moves[:start]:
+            replay.step(moves.astype(np.int64))
+        steps = np.asarray(replay.expert_steps(np.asarray(solution.paths, dtype=np.int64), settings.expert_steps,
+                                               seeds.seed), dtype=np.int64)
+        moves = replay.moves()
+        instance = drawn.instance
+        # repeats are judged on the tokens the dataset stores: those of its neighbour rule
+        obs, adj = tokenize(Plan(instance.grid.obstacles, instance.starts, instance.goals, moves), steps,
+                            config.neighbours)
+        distinct = distinct_samples(obs, adj)
     stats.duplicates += len(steps) - len(distinct)
-    stats.policy_seconds += time.perf_counter() - t1 - (stats.expert_seconds - expert_before)
     steps = steps[distinct]
     return Episode(drawn, moves, steps, [drawn.row(solution)], np.zeros(len(steps), np.int64))
 

@@ -242,3 +242,15 @@ def test_relabelled_data_is_tokenized_with_the_policys_neighbour_rule(local_ray,
         assert run_main(["relabel", "--checkpoint", str(path), "--out", str(out), *run, *flags]) == 0
         manifest = storage.Manifest.load(out)
         assert manifest.neighbours == rule and {e["attrs"]["neighbours"] for e in manifest.shards} == {rule}
+
+
+def test_the_policy_clock_charges_its_block_less_the_experts_solving_even_when_it_raises(monkeypatch):
+    clock = iter([10.0, 13.5, 20.0, 21.0])  # perf_counter at each block's start and end
+    monkeypatch.setattr(relabel.time, "perf_counter", lambda: next(clock))
+    stats = ShardStats(expert_seconds=1.0)
+    with relabel.policy_clock(stats):
+        stats.expert_seconds += 2.0  # what solve() inside adds
+    assert stats.policy_seconds == pytest.approx(1.5)
+    with pytest.raises(RuntimeError), relabel.policy_clock(stats):
+        raise RuntimeError("the simulator changed a collision-free expert step")
+    assert stats.policy_seconds == pytest.approx(2.5)
