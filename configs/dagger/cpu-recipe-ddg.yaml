@@ -4,7 +4,7 @@
 # makespan jump of a fast expert (400 iterations) is relabelled with 32 expert steps from its
 # start, and every fit reads the expert data with all relabelled data so far at 25 % of every
 # batch (round.mode aggregate) instead of fine-tuning on the relabelled data alone.
-#   python bench/ddg_study.py --workers 2 --threads 2     # this loop beside cpu-recipe.yaml's: hours
+#   python bench/loop_study.py --study ddg --workers 2 --threads 2   # this loop beside cpu-recipe.yaml's: hours
 #   pipeline dagger --config configs/dagger/cpu-recipe-ddg.yaml --workers 2 --threads 2   # this loop alone
 name: cpu-recipe-ddg
 out: runs/dagger/cpu-recipe-ddg
